@@ -1,0 +1,162 @@
+"""The interface shared by the multibody plant and the reduced plant.
+
+A plant holds a *batch* of ``B`` simulations (one simulation is a batch of one)
+and advances all of them by one control period per :meth:`BrakePlant.step`,
+with a motor terminal voltage per simulation. It returns what a wheel control
+unit measures (:class:`Measurement`); the true states are exposed separately for
+logging and validation, never for the controllers.
+
+True state vector, as in the paper: ``x = (x_W, v_W, theta_M, omega_M, i_M)``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import BrakeParameters
+
+__all__ = ["Measurement", "BrakePlant", "STATE_NAMES", "ForceSensor"]
+
+STATE_NAMES = ("wedge_position_m", "wedge_velocity_m_s", "motor_angle_rad", "motor_speed_rad_s", "motor_current_a")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the wheel control unit measures, each an array of shape ``(B,)``.
+
+    Attributes
+    ----------
+    clamp_force_n : clamp force from the caliper-deflection Hall sensor, N (quantised, noisy).
+    motor_angle_rad : motor angle from the encoder, rad (quantised).
+    motor_current_a : motor current, A (noisy).
+    wheel_direction : sign of the wheel's rotation (+1 forward, -1 backward, 0 standstill).
+    """
+
+    clamp_force_n: np.ndarray
+    motor_angle_rad: np.ndarray
+    motor_current_a: np.ndarray
+    wheel_direction: np.ndarray
+
+
+class ForceSensor:
+    """Sensor models of the wheel control unit, seeded for reproducibility.
+
+    Clamp force: 10-bit quantisation over the range after Gaussian noise;
+    motor angle: encoder quantisation; motor current: Gaussian noise.
+    """
+
+    def __init__(self, p: BrakeParameters, batch_size: int, seed: int | None = 0) -> None:
+        self._p = p
+        self._rng = np.random.default_rng(seed)
+        self._lsb_n = p.force_sensor_range_n / (2**p.force_sensor_bits - 1)
+        self._count_rad = 2.0 * np.pi / p.encoder_counts_per_rev
+        self._b = batch_size
+        #: A sensor fault can freeze the force reading (``None``: healthy).
+        self.stuck_value_n: np.ndarray | None = None
+        self.noise_scale = 1.0
+
+    def measure(self, clamp_force_n: np.ndarray, motor_angle_rad: np.ndarray, motor_current_a: np.ndarray,
+                disc_speed_rad_s: np.ndarray) -> Measurement:
+        p = self._p
+        noisy = clamp_force_n + self.noise_scale * p.force_sensor_noise_std_n * self._rng.standard_normal(self._b)
+        force = np.clip(np.round(noisy / self._lsb_n) * self._lsb_n, 0.0, p.force_sensor_range_n)
+        if self.stuck_value_n is not None:
+            force = self.stuck_value_n.copy()
+        angle = np.round(motor_angle_rad / self._count_rad) * self._count_rad
+        current = motor_current_a + p.current_sensor_noise_std_a * self._rng.standard_normal(self._b)
+        direction = np.sign(np.where(np.abs(disc_speed_rad_s) < 1e-3, 0.0, disc_speed_rad_s))
+        return Measurement(force, angle, current, direction)
+
+
+class BrakePlant(ABC):
+    """A batch of brake simulations advanced one control period at a time.
+
+    Parameters
+    ----------
+    params : the parameter set.
+    batch_size : number of simulations ``B``.
+    control_period_s : time advanced by one :meth:`step`, s.
+    seed : seed of the sensor noise.
+    """
+
+    def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
+                 seed: int | None = 0) -> None:
+        if batch_size < 1:
+            raise ValueError(f"batch_size: must be >= 1, got {batch_size}")
+        if not np.isfinite(control_period_s) or control_period_s <= 0:
+            raise ValueError(f"control_period_s: must be > 0, got {control_period_s}")
+        self.params = params
+        self.batch_size = int(batch_size)
+        self.control_period_s = float(control_period_s)
+        self.sensors = ForceSensor(params, self.batch_size, seed)
+        self.time_s = 0.0
+        self.friction_coefficient = np.full(self.batch_size, 0.4)
+        self.last_voltage_v = np.zeros(self.batch_size)
+
+    # --- to implement ---------------------------------------------------------------
+    @abstractmethod
+    def reset(self, state: np.ndarray | None = None) -> Measurement:
+        """Reset every simulation to the released brake (or to ``state``, shape (B, 5))."""
+
+    @abstractmethod
+    def _advance(self, motor_voltage_v: np.ndarray) -> None:
+        """Advance the physics by one control period with the given voltage."""
+
+    @property
+    @abstractmethod
+    def true_state(self) -> np.ndarray:
+        """True states ``(x_W, v_W, theta_M, omega_M, i_M)``, shape (B, 5)."""
+
+    @property
+    @abstractmethod
+    def clamp_force_n(self) -> np.ndarray:
+        """True clamp force (caliper spring force), N, shape (B,)."""
+
+    @property
+    @abstractmethod
+    def brake_torque_nm(self) -> np.ndarray:
+        """Friction torque of the pads on the disc, N m, shape (B,) (positive opposes forward rotation)."""
+
+    @property
+    @abstractmethod
+    def disc_speed_rad_s(self) -> np.ndarray:
+        """Disc angular speed, rad/s, shape (B,) (positive: forward)."""
+
+    @abstractmethod
+    def set_disc_speed(self, speed_rad_s: np.ndarray | float) -> None:
+        """Set the bench's disc speed (or the free rig's current speed), rad/s."""
+
+    # --- shared ---------------------------------------------------------------------
+    def set_friction(self, mu: np.ndarray | float) -> None:
+        """Set the pad/disc friction coefficient of every simulation."""
+        mu = np.broadcast_to(np.asarray(mu, dtype=float), (self.batch_size,)).copy()
+        if not np.all(np.isfinite(mu)) or np.any(mu < 0):
+            raise ValueError(f"friction coefficient: must be finite and >= 0, got {mu}")
+        self.friction_coefficient = mu
+
+    def step(self, motor_voltage_v: np.ndarray | float) -> Measurement:
+        """Apply a motor voltage (clipped to +-U_bat) for one control period; return the measurements."""
+        u = np.broadcast_to(np.asarray(motor_voltage_v, dtype=float), (self.batch_size,))
+        u = np.clip(u, -self.params.supply_voltage_v, self.params.supply_voltage_v)
+        self.last_voltage_v = u.copy()
+        self._advance(u)
+        self.time_s += self.control_period_s
+        return self.measure()
+
+    def measure(self) -> Measurement:
+        """The measurements at the current state."""
+        x = self.true_state
+        return self.sensors.measure(self.clamp_force_n, x[:, 2], x[:, 4], self.disc_speed_rad_s)
+
+    @property
+    def motor_power_w(self) -> np.ndarray:
+        """Electrical power into the motor, u i, W (negative when regenerating)."""
+        return self.last_voltage_v * self.true_state[:, 4]
+
+    @property
+    def battery_current_a(self) -> np.ndarray:
+        """Battery current: motor power over the supply voltage plus the quiescent current, A."""
+        return self.motor_power_w / self.params.supply_voltage_v + self.params.quiescent_current_a
