@@ -1,0 +1,25 @@
+"""Brake controllers that run unchanged on the multibody and the reduced plant.
+
+``make_controller(name, params, ...)`` builds one by its registry name.
+"""
+
+from __future__ import annotations
+
+from .base import BrakeController
+
+__all__ = ["BrakeController", "CONTROLLER_NAMES", "make_controller"]
+
+#: Registry: name -> "module:factory". Factories take (params, base_period_s, **options).
+_REGISTRY: dict[str, str] = {}
+
+CONTROLLER_NAMES: tuple[str, ...] = tuple(_REGISTRY)
+
+
+def make_controller(name: str, params, base_period_s: float = 1e-4, **options) -> BrakeController:
+    """Build a controller by name; ValueError naming the known ones otherwise."""
+    import importlib
+
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown controller {name!r}; known: {', '.join(sorted(_REGISTRY)) or 'none'}")
+    module, factory = _REGISTRY[name].split(":")
+    return getattr(importlib.import_module(module), factory)(params, base_period_s=base_period_s, **options)

@@ -1,0 +1,1 @@
+"""Subcommands of the ``ewb-mj`` command line, one module each."""
