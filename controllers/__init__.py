@@ -10,7 +10,12 @@ from .base import BrakeController
 __all__ = ["BrakeController", "CONTROLLER_NAMES", "make_controller"]
 
 #: Registry: name -> "module:factory". Factories take (params, base_period_s, **options).
-_REGISTRY: dict[str, str] = {}
+_REGISTRY: dict[str, str] = {
+    "cascaded": "controllers.cascaded:make_cascaded",
+    "state-feedback": "controllers.state_feedback:make_state_feedback",
+    "state-feedback-no-pi": "controllers.state_feedback:make_state_feedback_no_pi",
+    "hybrid": "controllers.hybrid:make_hybrid",
+}
 
 CONTROLLER_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 
