@@ -70,7 +70,8 @@ def _v(*xs: float) -> str:
     return " ".join(_n(x) for x in xs)
 
 
-def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshes: bool = True) -> str:
+def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshes: bool = True,
+                 disc_mode: str = "bench") -> str:
     """Return the MJCF text of the caliper model for a parameter set.
 
     Parameters
@@ -78,7 +79,12 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     p : the parameter set.
     meshdir : mesh directory as written in ``<compiler meshdir>``.
     visual_meshes : include the visual mesh geoms (off for the fastest compile).
+    disc_mode : ``"bench"`` (the committed model: the drum's speed control holds
+        the disc) or ``"free"`` (the rig's rotating inertia joins the disc as
+        armature, to be braked to a stop; the drum's speed control is then off).
     """
+    if disc_mode not in ("bench", "free"):
+        raise ValueError(f"disc_mode: must be bench or free, got {disc_mode!r}")
     g = caliper_geometry(p)
     a = p.wedge_angle_rad
     ca, sa = math.cos(a), math.sin(a)
@@ -112,10 +118,6 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     # only slides); a box of its mass stands for it.
     vis = visual_meshes
 
-    def mesh_geom(name: str, cls: str = "visual", extra: str = "") -> str:
-        if not vis:
-            return ""
-        return f'\n{{ind}}<geom class="{cls}" name="{name}_visual" mesh="{name}"{extra}/>'
 
     lines: list[str] = []
     w = lines.append
@@ -159,7 +161,11 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     w("         surface at the pads along +x: forward braking. -->")
     w('    <body name="disc" childclass="ewb">')
     w(f'      <inertial pos="0 0 0" mass="{_n(m_d)}" diaginertia="{_v(i_diam, i_axis, i_diam)}"/>')
-    w('      <joint name="disc_rotation" type="hinge" axis="0 1 0"/>')
+    if disc_mode == "free":
+        w(f"      <!-- Free rig: its rotating inertia {_n(p.rig_inertia_kg_m2)} kg m^2 as armature. -->")
+        w(f'      <joint name="disc_rotation" type="hinge" axis="0 1 0" armature="{_n(p.rig_inertia_kg_m2)}"/>')
+    else:
+        w('      <joint name="disc_rotation" type="hinge" axis="0 1 0"/>')
     w(
         f'      <geom class="collision" name="disc_collision" type="cylinder" size="{_v(r_disc, t2)}" zaxis="0 1 0"/>'
     )
@@ -291,6 +297,15 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     w(f'      <joint joint="spindle_rotation" coef="{_n(lead_ratio)}"/>')
     w('      <joint joint="nut_travel" coef="-1"/>')
     w("    </fixed>")
+    w("    <!-- Slip coordinates of the pads along the disc's surface motion: their")
+    w("         velocity is (pad - disc surface) at each contact point, x at radius r_eff. -->")
+    w('    <fixed name="pad_inner_slip">')
+    w('      <joint joint="wedge_x" coef="1"/>')
+    w(f'      <joint joint="disc_rotation" coef="{_n(-p.effective_radius_m)}"/>')
+    w("    </fixed>")
+    w('    <fixed name="pad_outer_slip">')
+    w(f'      <joint joint="disc_rotation" coef="{_n(-p.effective_radius_m)}"/>')
+    w("    </fixed>")
     w("  </tendon>")
     w("")
     w("  <actuator>")
@@ -300,8 +315,18 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
         f' motorconst="{_v(p.motor_torque_constant_nm_per_a, p.motor_torque_constant_nm_per_a)}"'
         f' inductance="{_v(p.motor_inductance_h, 0)}" ctrlrange="{_v(-p.supply_voltage_v, p.supply_voltage_v)}"/>'
     )
+    w("    <!-- Forces set every step by the loop (ewb_mj.mujoco_plant), in newtons and")
+    w("         newton-metres: the pads' Coulomb friction mu F_N tanh(v_slip / v_reg), acting")
+    w("         on the pad and, as its reaction, on the disc; the roller screw's efficiency loss. -->")
+    w("    <!-- The friction actuators are affine: force = ctrl + biasprm[2] v_slip_tendon. The loop")
+    w("         puts the Coulomb law's local slope into biasprm[2] so that the discrete")
+    w("         integrator treats it implicitly: no chatter near standstill. -->")
+    w('    <general name="pad_inner_friction" tendon="pad_inner_slip" gainprm="1" biastype="affine" biasprm="0 0 0"/>')
+    w('    <general name="pad_outer_friction" tendon="pad_outer_slip" gainprm="1" biastype="affine" biasprm="0 0 0"/>')
+    w('    <motor name="screw_loss" joint="spindle_rotation"/>')
     w("    <!-- Roller bench: the drum's speed control holds the disc speed (rad/s). -->")
-    w('    <velocity name="disc_speed" joint="disc_rotation" kv="1e5"/>')
+    kv = "1e5" if disc_mode == "bench" else "0"
+    w(f'    <velocity name="disc_speed" joint="disc_rotation" kv="{kv}"/>')
     w("  </actuator>")
     w("")
     w("  <sensor>")
@@ -309,6 +334,7 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     w('    <jointvel name="motor_speed" joint="spindle_rotation"/>')
     w('    <jointpos name="caliper_deflection" joint="caliper_bridge"/>')
     w('    <tendonpos name="screw_deflection" tendon="screw"/>')
+    w('    <tendonvel name="screw_deflection_rate" tendon="screw"/>')
     w('    <actuatorfrc name="motor_torque" actuator="motor"/>')
     w('    <touch name="pad_inner_normal_force" site="pad_inner_touch"/>')
     w('    <touch name="pad_outer_normal_force" site="pad_outer_touch"/>')
@@ -320,7 +346,7 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     w("  </keyframe>")
     w("</mujoco>")
     text = "\n".join(lines) + "\n"
-    return text.replace("{ind}", "")
+    return text
 
 
 def scene_mjcf() -> str:

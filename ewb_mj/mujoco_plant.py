@@ -5,18 +5,24 @@ Per physics step, for every simulation of the batch:
 
 1. each pad's normal force ``N_i`` is read from its contact (``touch`` sensor of
    the previous step);
-2. the Coulomb law ``F_i = mu N_i tanh(v_slip,i / v_reg)`` acts on the pad at its
-   contact along the disc's surface motion, and ``-F_i`` on the disc at the same
-   point (``J_i`` below, from ``mj_jac`` at the contact points);
+2. the Coulomb law ``F_i = mu N_i tanh(v_slip,i / v_reg)`` is the control of
+   the ``pad_*_friction`` actuator on the pad's slip tendon, so it acts on the pad
+   at its contact along the disc's surface motion and, as reaction, on the disc
+   (``N_i`` passes a first-order lag of ``pad_friction_lag_s``; see below);
 3. the roller screw's efficiency loss, a load-dependent Coulomb torque on the
-   spindle: ``tau_loss = -c L/(2 pi) |F_ax| tanh(omega_M / omega_reg)`` with
+   spindle (``screw_loss`` actuator):
+   ``tau_loss = -c L/(2 pi) |F_ax| tanh(omega_M / omega_reg)`` with
    ``c = 1/eta_f - 1`` when the motor drives the load and ``c = 1 - eta_b`` when
    the load back-drives it (``screw_model="efficiency"``);
 4. ``mj_step``.
+
+Because these forces are actuator controls, ``mjd_transitionFD`` can
+differentiate the step with respect to them (:mod:`ewb_mj.linearise`).
 """
 
 from __future__ import annotations
 
+import copy
 import math
 
 import mujoco
@@ -35,9 +41,13 @@ class SimulationDiverged(RuntimeError):
     """The multibody simulation produced a non-finite or out-of-range state."""
 
 
-def compile_model(p: BrakeParameters) -> mujoco.MjModel:
-    """Compile the caliper model (without visual meshes) for a parameter set."""
-    return mujoco.MjModel.from_xml_string(caliper_mjcf(p, visual_meshes=False))
+def compile_model(p: BrakeParameters, disc_mode: str = "bench") -> mujoco.MjModel:
+    """Compile the caliper model (without visual meshes) for a parameter set.
+
+    The rig inertia of ``disc_mode="free"`` is compiled in: MuJoCo 4.0.1 ignores
+    changes of ``dof_armature`` made after compilation.
+    """
+    return mujoco.MjModel.from_xml_string(caliper_mjcf(p, visual_meshes=False, disc_mode=disc_mode))
 
 
 class MujocoPlant(BrakePlant):
@@ -59,7 +69,11 @@ class MujocoPlant(BrakePlant):
         super().__init__(params, batch_size, control_period_s, seed)
         if disc_mode not in DISC_MODES:
             raise ValueError(f"disc_mode: must be one of {', '.join(DISC_MODES)}, got {disc_mode!r}")
-        self.model = compile_model(params)
+        # One model per simulation: the friction actuators' implicit slope is set
+        # per simulation and per step.
+        self.models = [compile_model(params, disc_mode)]
+        self.models += [copy.deepcopy(self.models[0]) for _ in range(self.batch_size - 1)]
+        self.model = self.models[0]
         m = self.model
         n_sub = control_period_s / m.opt.timestep
         if abs(n_sub - round(n_sub)) > 1e-6 or round(n_sub) < 1:
@@ -71,18 +85,15 @@ class MujocoPlant(BrakePlant):
         self._disc_act = m.actuator("disc_speed").id
         self._motor_act = m.actuator("motor").id
         self._disc_dof = m.joint("disc_rotation").dofadr[0]
-        if disc_mode == "free":
-            # The rig's rotating inertia joins the disc; the drum's speed control is off.
-            m.dof_armature[self._disc_dof] += params.rig_inertia_kg_m2
-            m.actuator_gainprm[self._disc_act, 0] = 0.0
-            m.actuator_biasprm[self._disc_act, 2] = 0.0
-        self.data = [mujoco.MjData(m) for _ in range(self.batch_size)]
+        self.data = [mujoco.MjData(mb) for mb in self.models]
         self._q = {n: m.joint(n).qposadr[0] for n in ("wedge_x", "wedge_y", "spindle_rotation", "caliper_bridge",
                                                          "disc_rotation", "nut_travel", "rod_swing", "caliper_guide")}
         self._v = {n: m.joint(n).dofadr[0] for n in ("wedge_x", "spindle_rotation", "disc_rotation")}
         self._touch = (m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0])
         self._screw = m.tendon("screw").id
-        self._pad_jac = self._pad_jacobians()
+        self._slip = (m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id)
+        self._fric_act = (m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id)
+        self._loss_act = m.actuator("screw_loss").id
         self._ratio = params.screw_ratio_m_per_rad
         self._loss_drive = 1.0 / params.screw_efficiency_driving - 1.0
         self._loss_back = 1.0 - params.screw_efficiency_backdriving
@@ -91,37 +102,12 @@ class MujocoPlant(BrakePlant):
         self.pad_normal_n = np.zeros((self.batch_size, 2))
         self.reset()
 
-    # --- set-up -----------------------------------------------------------------------
-    def _pad_jacobians(self) -> np.ndarray:
-        """Generalised force per newton of friction at each pad contact, (2, nv).
-
-        Row i is ``d(x_pad - x_disc)/dq`` along the caliper's x axis at pad i's
-        contact point: the friction force on the pad and its reaction on the disc.
-        """
-        m = self.model
-        d = mujoco.MjData(m)
-        mujoco.mj_resetDataKeyframe(m, d, m.keyframe("released").id)
-        mujoco.mj_forward(m, d)
-        x_axis = d.xmat[m.body("caliper").id].reshape(3, 3)[:, 0]
-        rows = []
-        for body, geom, sign in (("pad_inner", "pad_inner_contact", 1.0), ("pad_outer", "pad_outer_contact", -1.0)):
-            gid = m.geom(geom).id
-            # Contact point: the sphere's surface point on the disc face.
-            y_axis = d.xmat[m.body("caliper").id].reshape(3, 3)[:, 1]
-            point = d.geom_xpos[gid] + sign * m.geom_size[gid, 0] * y_axis
-            jp = np.zeros((3, m.nv))
-            jd = np.zeros((3, m.nv))
-            mujoco.mj_jac(m, d, jp, None, point, m.body(body).id)
-            mujoco.mj_jac(m, d, jd, None, point, m.body("disc").id)
-            rows.append(x_axis @ (jp - jd))
-        return np.array(rows)
-
     # --- interface --------------------------------------------------------------------
     def reset(self, state: np.ndarray | None = None) -> Measurement:
         m = self.model
         key = m.keyframe("released").id
-        for d in self.data:
-            mujoco.mj_resetDataKeyframe(m, d, key)
+        for mb, d in zip(self.models, self.data):
+            mujoco.mj_resetDataKeyframe(mb, d, key)
         if state is not None:
             state = np.broadcast_to(np.asarray(state, dtype=float), (self.batch_size, 5))
             a = self.params.wedge_angle_rad
@@ -132,10 +118,12 @@ class MujocoPlant(BrakePlant):
                 d.qpos[self._q["spindle_rotation"]] = x[2]
                 d.qvel[self._v["spindle_rotation"]] = x[3]
                 d.act[0] = x[4]
-        for d in self.data:
-            mujoco.mj_forward(m, d)
+        for mb, d in zip(self.models, self.data):
+            mb.actuator_biasprm[list(self._fric_act), 2] = 0.0
+            mujoco.mj_forward(mb, d)
         self.time_s = 0.0
         self.pad_friction_n[:] = 0.0
+        self.pad_normal_n[:] = 0.0
         self._normal_filtered = np.zeros((self.batch_size, 2))
         self.last_voltage_v = np.zeros(self.batch_size)
         return self.measure()
@@ -155,35 +143,47 @@ class MujocoPlant(BrakePlant):
 
     def _advance(self, motor_voltage_v: np.ndarray) -> None:
         m = self.model
-        jac = self._pad_jac
         v_reg = self.params.pad_slip_regularisation_m_s
         w_reg = self.params.screw_friction_regularisation_rad_s
         k_ax, d_ax = m.tendon_stiffness[self._screw], m.tendon_damping[self._screw]
         sdof = self._v["spindle_rotation"]
         ti, to = self._touch
+        si, so = self._slip
+        fi, fo = self._fric_act
+        screw, loss_act, motor = self._screw, self._loss_act, self._motor_act
         filt = self._normal_filtered
+        # First-order lag of the normal force seen by the friction law: it keeps the
+        # explicit friction from feeding the stiff contacts' kHz modes (the wedge
+        # lifting off the backward flank went unstable without it); unit DC gain,
+        # so mu F_N holds exactly in steady state.
         lag = min(1.0, m.opt.timestep / self.params.pad_friction_lag_s)
-        for b, d in enumerate(self.data):
-            d.ctrl[self._motor_act] = motor_voltage_v[b]
+        use_eff = self._use_efficiency
+        friction = self.pad_friction_n
+        for b, (mb, d) in enumerate(zip(self.models, self.data)):
+            d.ctrl[motor] = motor_voltage_v[b]
             mu = self.friction_coefficient[b]
+            fb = filt[b]
+            bias = mb.actuator_biasprm
             for _ in range(self.substeps):
-                normal = np.array((d.sensordata[ti], d.sensordata[to]))
-                # First-order lag of the normal force seen by the friction law: it
-                # keeps the explicit friction from feeding the stiff contacts'
-                # kHz modes; unit DC gain, so mu F_N holds exactly in steady state.
-                filt[b] += lag * (normal - filt[b])
-                slip = -(jac @ d.qvel)
-                friction = mu * filt[b] * np.tanh(slip / v_reg)
-                qfrc = friction @ jac
-                if self._use_efficiency:
-                    f_ax = k_ax * d.ten_length[self._screw] + d_ax * d.ten_velocity[self._screw]
+                fb[0] += lag * (d.sensordata[ti] - fb[0])
+                fb[1] += lag * (d.sensordata[to] - fb[1])
+                # Coulomb law F = mu N tanh(v_slip / v_reg), v_slip = -v_tendon, linearised
+                # in the step: its slope -c goes into the actuator's implicit bias and
+                # the control carries F + c v_tendon, so the force is F at v_tendon.
+                for k, (act, ten) in enumerate(((fi, si), (fo, so))):
+                    v_t = d.ten_velocity[ten]
+                    th = math.tanh(-v_t / v_reg)
+                    c = mu * fb[k] * (1.0 - th * th) / v_reg
+                    bias[act, 2] = -c
+                    d.ctrl[act] = mu * fb[k] * th + c * v_t
+                    friction[b, k] = mu * fb[k] * th
+                if use_eff:
+                    f_ax = k_ax * d.ten_length[screw] + d_ax * d.ten_velocity[screw]
                     omega = d.qvel[sdof]
                     c = self._loss_drive if f_ax * omega > 0 else self._loss_back
-                    qfrc[sdof] -= c * self._ratio * abs(f_ax) * math.tanh(omega / w_reg)
-                d.qfrc_applied[:] = qfrc
-                mujoco.mj_step(m, d)
-            self.pad_friction_n[b] = friction
-            self.pad_normal_n[b] = normal
+                    d.ctrl[loss_act] = -c * self._ratio * abs(f_ax) * math.tanh(omega / w_reg)
+                mujoco.mj_step(mb, d)
+            self.pad_normal_n[b] = (d.sensordata[ti], d.sensordata[to])
         self._check_finite()
 
     def _check_finite(self) -> None:
@@ -218,10 +218,9 @@ class MujocoPlant(BrakePlant):
 
     @property
     def brake_torque_nm(self) -> np.ndarray:
-        disc = self._disc_dof
-        # Torque of the pads' friction on the disc, sign chosen so that braking a
-        # forward-turning disc is positive.
-        return np.array([-(f @ self._pad_jac[:, disc]) for f in self.pad_friction_n])
+        # Torque of the pads' friction on the disc (each acts at r_eff), positive
+        # when it brakes a forward-turning disc.
+        return self.pad_friction_n.sum(axis=1) * self.params.effective_radius_m
 
     @property
     def disc_speed_rad_s(self) -> np.ndarray:

@@ -53,6 +53,7 @@ __all__ = [
     "static_operating_point",
     "static_spindle_force_n",
     "max_holdable_force_n",
+    "flank_force_n",
 ]
 
 AXIAL_FORMS = ("geometric", "printed")
@@ -151,6 +152,35 @@ def static_operating_point(p: BrakeParameters, mu: float, direction: str, clamp_
         "motor_torque_nm": torque,
         "motor_current_a": torque / p.motor_torque_constant_nm_per_a,
     }
+
+
+def flank_force_n(p: BrakeParameters, mu: float, direction: str, clamp_force_n: float) -> float:
+    """Normal force on the active flank at a held clamp force, N.
+
+    Balance of the wedge normal to its flank ``n``: the pad's normal force
+    ``-F_N y``, its friction ``sigma mu F_N x``, the rod's force ``F_rod r`` (a
+    two-force member, ``F_rod = F_ax / (r . a)``) and the flank's ``R n``::
+
+        R = F_N (y . n) - sigma mu F_N (x . n) - F_rod (r . n)
+
+    Forward ``r`` is the spindle axis, perpendicular to ``n``:
+    ``R = F_N (cos(alpha) + mu sin(alpha))``. Backward the swung rod leans on the
+    flank.
+    """
+    sigma = _sign(direction)
+    a = p.wedge_angle_rad
+    s = _flank_travel_from_force(p, clamp_force_n)
+    normal = np.array([-sigma * math.sin(a), math.cos(a)])
+    axis = np.array([math.cos(a), math.sin(a)])
+    if sigma > 0:
+        rod_dir = axis
+    else:
+        sin_phi = s * math.sin(2 * a) / p.rod_length_m
+        rod_dir = math.sqrt(1.0 - sin_phi**2) * axis + sin_phi * np.array([-math.sin(a), math.cos(a)])
+    f_rod = static_spindle_force_n(p, mu, direction, clamp_force_n) / float(rod_dir @ axis)
+    x_hat, y_hat = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+    return float(clamp_force_n * (y_hat @ normal) - sigma * mu * clamp_force_n * (x_hat @ normal)
+                 - f_rod * (rod_dir @ normal))
 
 
 def max_holdable_force_n(p: BrakeParameters, mu: float, direction: str) -> float:

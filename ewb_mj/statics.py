@@ -15,28 +15,16 @@ The analytic references come from the reduced model's static balance
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import mujoco
 import numpy as np
 
 from .mujoco_plant import MujocoPlant
 from .params import BrakeParameters
-from .reduced import max_holdable_force_n, static_operating_point
+from .reduced import flank_force_n, max_holdable_force_n, static_operating_point
 
-__all__ = ["solve_statics", "StaticsResult", "DIRECTIONS"]
+__all__ = ["solve_statics", "settle_plant", "RigServo", "DIRECTIONS", "direction_sign"]
 
 DIRECTIONS = ("forward", "backward")
-
-
-@dataclass
-class StaticsResult:
-    """Statics at one operating point (SI units; see :func:`solve_statics`)."""
-
-    values: dict
-
-    def to_dict(self) -> dict:
-        return dict(self.values)
 
 
 def direction_sign(direction: str) -> int:
@@ -44,6 +32,71 @@ def direction_sign(direction: str) -> int:
     if direction not in DIRECTIONS:
         raise ValueError(f"direction: must be forward or backward, got {direction!r}")
     return 1 if direction == "forward" else -1
+
+
+class RigServo:
+    """The statics rig's servo (true states): PD on the motor angle around the
+    reduced model's static motor angle, integral on the clamp-force error, and
+    the static torque as voltage feed-forward.
+
+    Parameters
+    ----------
+    p : parameter set.
+    mu, direction : operating point of the feed-forward.
+    clamp_force_n : force to bring up and hold, N.
+    ramp_time_s : time over which the demand ramps up, s.
+    """
+
+    kp_v_per_rad = 20.0
+    kd_v_s_per_rad = 0.025
+    ki_rad_per_n_s = 0.01
+
+    def __init__(self, p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
+                 ramp_time_s: float = 0.15) -> None:
+        self.p = p
+        self.sign = direction_sign(direction)
+        self.op = static_operating_point(p, mu, direction, clamp_force_n)
+        self.clamp_force_n = clamp_force_n
+        self.ramp_time_s = ramp_time_s
+        self.integral_rad = 0.0
+
+    def voltage(self, t_s: float, plant: MujocoPlant) -> float:
+        """Voltage command at time ``t_s`` for the plant's first simulation, V."""
+        p = self.p
+        frac = min(1.0, t_s / self.ramp_time_s)
+        x = plant.true_state[0]
+        f_now = plant.clamp_force_n[0]
+        # More force needs more motor angle forward, less (more negative) backward.
+        self.integral_rad += self.sign * self.ki_rad_per_n_s * (frac * self.clamp_force_n - f_now) * p.timestep_s
+        theta_ref = frac * self.op["motor_angle_rad"] + self.integral_rad
+        tau_ff = frac * self.op["spindle_force_axial_n"] * p.screw_ratio_m_per_rad
+        return (p.motor_resistance_ohm * tau_ff / p.motor_torque_constant_nm_per_a
+                + self.kp_v_per_rad * (theta_ref - x[2]) - self.kd_v_s_per_rad * x[3])
+
+
+def settle_plant(p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
+                 settle_time_s: float = 0.6, disc_mode: str = "bench",
+                 disc_speed_rad_s: float | None = None) -> tuple[MujocoPlant, dict, bool]:
+    """Run a one-simulation multibody plant to a held clamp force.
+
+    Returns the plant at equilibrium (its last voltage holds the force), the
+    reduced model's static operating point, and whether the run settled.
+    """
+    sign = direction_sign(direction)
+    plant = MujocoPlant(p, batch_size=1, control_period_s=p.timestep_s, disc_mode=disc_mode)
+    plant.set_friction(mu)
+    speed = p.bench_disc_speed_rad_s if disc_speed_rad_s is None else disc_speed_rad_s
+    plant.set_disc_speed(sign * speed)
+    servo = RigServo(p, mu, direction, clamp_force_n, ramp_time_s=0.25 * settle_time_s)
+    n_steps = int(round(settle_time_s / p.timestep_s))
+    history = np.zeros((n_steps, 2))
+    for i in range(n_steps):
+        plant.step(servo.voltage(i * p.timestep_s, plant))
+        history[i] = (plant.clamp_force_n[0], plant.true_state[0, 3])
+    tail = history[-n_steps // 10:]
+    settled = bool(np.ptp(tail[:, 0]) < 1e-3 * clamp_force_n + 1.0 and np.max(np.abs(tail[:, 1])) < 0.05)
+    plant.rig_servo = servo
+    return plant, servo.op, settled
 
 
 def solve_statics(p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
@@ -81,34 +134,9 @@ def solve_statics(p: BrakeParameters, mu: float, direction: str, clamp_force_n: 
     if not result["holdable"]:
         return result
 
-    op = static_operating_point(p, mu, direction, clamp_force_n)
-    plant = MujocoPlant(p, batch_size=1, control_period_s=p.timestep_s)
-    plant.set_friction(mu)
-    plant.set_disc_speed(sign * p.bench_disc_speed_rad_s)
+    plant, op, settled = settle_plant(p, mu, direction, clamp_force_n, settle_time_s)
     m, d = plant.model, plant.data[0]
-    ratio = p.screw_ratio_m_per_rad
-    r, k = p.motor_resistance_ohm, p.motor_torque_constant_nm_per_a
-    # Rig servo: PD on the motor angle around the static motor angle, integral on
-    # the clamp force error, voltage feed-forward of the static torque.
-    kp_v_per_rad, kd_v_s_per_rad, ki_rad_per_n_s = 20.0, 0.025, 0.01
-    n_steps = int(round(settle_time_s / p.timestep_s))
-    n_ramp = n_steps // 4
-    integral = 0.0
-    history = np.zeros((n_steps, 3))
-    for i in range(n_steps):
-        frac = min(1.0, (i + 1) / n_ramp)
-        target = frac * clamp_force_n
-        theta_ref = frac * op["motor_angle_rad"] + integral
-        tau_ff = frac * op["spindle_force_axial_n"] * ratio
-        x = plant.true_state[0]
-        f_now = plant.clamp_force_n[0]
-        # More force needs more motor angle forward, less (more negative) backward.
-        integral += sign * ki_rad_per_n_s * (target - f_now) * p.timestep_s
-        u = r * tau_ff / k + kp_v_per_rad * (theta_ref - x[2]) - kd_v_s_per_rad * x[3]
-        plant.step(u)
-        history[i] = (plant.clamp_force_n[0], x[3], plant.last_voltage_v[0])
-    tail = history[-n_steps // 10:]
-    settled = bool(np.ptp(tail[:, 0]) < 1e-3 * clamp_force_n + 1.0 and np.max(np.abs(tail[:, 1])) < 0.05)
+    k = p.motor_torque_constant_nm_per_a
 
     # --- read the model ------------------------------------------------------------
     f_ramp = {"ramp_forward": 0.0, "ramp_backward": 0.0}
@@ -150,7 +178,7 @@ def solve_statics(p: BrakeParameters, mu: float, direction: str, clamp_force_n: 
         "analytic_brake_torque_nm": 2.0 * mu * clamp * p.effective_radius_m,
         "ramp_forward_force_n": f_ramp["ramp_forward"],
         "ramp_backward_force_n": f_ramp["ramp_backward"],
-        "analytic_ramp_force_n": clamp * (math.cos(p.wedge_angle_rad) + mu * math.sin(p.wedge_angle_rad)),
+        "analytic_ramp_force_n": flank_force_n(p, mu, direction, clamp),
         "max_penetration_m": max_pen,
         "caliper_deflection_m": defl,
         "wedge_position_m": float(x[0]),

@@ -1,0 +1,128 @@
+"""Finite-difference linearisation of the multibody plant at a held clamp force.
+
+``mujoco.mjd_transitionFD`` differentiates one physics step of the MJCF model
+with respect to its state ``(dq, qvel, act)`` (17 states here) and its
+controls, which include the in-loop forces (pad friction, screw loss) because
+the plant applies them as actuator controls. The loop that computes those
+forces is closed around it here, exactly as :class:`ewb_mj.mujoco_plant.MujocoPlant`
+runs it per step::
+
+    filt[k]  = (1 - lam) filt[k-1] + lam n[k]          (lag of the normal force)
+    F_fric   = mu sign(v_slip) filt[k]                 (tanh saturated while sliding)
+    x[k+1]   = A x[k] + B_u u + B_f F_fric + B_l tau_loss(x[k])
+    n[k+1]   = C_n x[k] + D_n (u, F_fric, tau_loss)    (touch sensors seen next step)
+
+giving a discrete model of 21 states whose outputs are the paper's
+``y = (F_N, theta_M, i_M)``. Its slow poles are compared with the reduced model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .params import BrakeParameters
+from .statics import direction_sign, settle_plant
+
+__all__ = ["MultibodyLinearisation", "linearise_multibody", "continuous_poles"]
+
+
+@dataclass(frozen=True)
+class MultibodyLinearisation:
+    """Discrete linear model ``z+ = A z + B u``, ``y = C z`` of the multibody plant."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    dt_s: float
+    voltage_v: float
+    clamp_force_n: float
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Equivalent continuous poles ``log(z) / dt``, rad/s, sorted by |s|."""
+        return continuous_poles(self.A, self.dt_s)
+
+
+def continuous_poles(a_discrete: np.ndarray, dt_s: float) -> np.ndarray:
+    """``log(z) / dt`` of a discrete system matrix's eigenvalues (z = 0 dropped), sorted by |s|."""
+    z = np.linalg.eigvals(a_discrete)
+    z = z[np.abs(z) > 1e-12]
+    s = np.log(z.astype(complex)) / dt_s
+    return s[np.argsort(np.abs(s))]
+
+
+def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
+                        eps: float = 1e-8) -> MultibodyLinearisation:
+    """Settle the multibody model at a clamp force, then linearise one step.
+
+    Parameters
+    ----------
+    p : parameter set.
+    mu : friction coefficient.
+    direction : ``"forward"`` or ``"backward"``.
+    clamp_force_n : operating point, N (must be holdable).
+    eps : finite-difference step. It must stay well below the contacts' penetration
+        (0.1 to 0.5 um): a 1e-6 step opens them and doubles the slow pole.
+    """
+    sign = direction_sign(direction)
+    plant, _, settled = settle_plant(p, mu, direction, clamp_force_n)
+    if not settled:
+        raise RuntimeError(f"the multibody model did not settle at {clamp_force_n:g} N, mu = {mu:g}, {direction}")
+    m, d = plant.model, plant.data[0]
+    nx = 2 * m.nv + m.na
+    nu, ns = m.nu, m.nsensordata
+    A = np.zeros((nx, nx))
+    B = np.zeros((nx, nu))
+    C = np.zeros((ns, nx))
+    D = np.zeros((ns, nu))
+    mujoco.mjd_transitionFD(m, d, eps, True, A, B, C, D)
+
+    act = {n: m.actuator(n).id for n in ("motor", "pad_inner_friction", "pad_outer_friction", "screw_loss")}
+    touch = [m.sensor(n).adr[0] for n in ("pad_inner_normal_force", "pad_outer_normal_force")]
+    lam = min(1.0, m.opt.timestep / p.pad_friction_lag_s)
+    # Friction force per newton of filtered normal force (the tanh is saturated
+    # at the bench's slip speed, so its slope in slip is negligible).
+    v_slip = p.bench_disc_speed_rad_s * p.effective_radius_m
+    gain = mu * sign * math.tanh(v_slip / p.pad_slip_regularisation_m_s)
+    b_f = B[:, [act["pad_inner_friction"], act["pad_outer_friction"]]] * gain
+    d_f = D[touch][:, [act["pad_inner_friction"], act["pad_outer_friction"]]] * gain
+    # Screw loss, linearised at standstill: -c L/(2 pi) |F_ax| omega / omega_reg.
+    loss_row = np.zeros(nx)
+    if p.screw_model == "efficiency":
+        c = 0.5 * ((1.0 / p.screw_efficiency_driving - 1.0) + (1.0 - p.screw_efficiency_backdriving))
+        f_ax = float(plant.spindle_force_n[0])
+        spindle_dof = m.joint("spindle_rotation").dofadr[0]
+        loss_row[m.nv + spindle_dof] = -c * p.screw_ratio_m_per_rad * abs(f_ax) / p.screw_friction_regularisation_rad_s
+    b_l = B[:, act["screw_loss"]][:, None] @ loss_row[None, :]
+    d_l = D[touch][:, act["screw_loss"]][:, None] @ loss_row[None, :]
+
+    nz = nx + 4
+    Az = np.zeros((nz, nz))
+    ix, i_n, i_f = slice(0, nx), slice(nx, nx + 2), slice(nx + 2, nx + 4)
+    # filt[k] = (1 - lam) f + lam n, with f = filt[k-1] and n = n[k]
+    Az[ix, ix] = A + b_l
+    Az[ix, i_n] = b_f * lam
+    Az[ix, i_f] = b_f * (1.0 - lam)
+    Az[i_n, ix] = C[touch] + d_l
+    Az[i_n, i_n] = d_f * lam
+    Az[i_n, i_f] = d_f * (1.0 - lam)
+    Az[i_f, i_n] = lam * np.eye(2)
+    Az[i_f, i_f] = (1.0 - lam) * np.eye(2)
+    Bz = np.zeros((nz, 1))
+    Bz[ix, 0] = B[:, act["motor"]]
+    Bz[i_n, 0] = D[touch, act["motor"]]
+
+    # Outputs y = (F_N, theta_M, i_M) from the state.
+    Cz = np.zeros((3, nz))
+    bridge = m.joint("caliper_bridge").dofadr[0]
+    spindle = m.joint("spindle_rotation").dofadr[0]
+    deflection = float(plant.caliper_deflection_m[0])
+    Cz[0, bridge] = p.caliper_tangent_stiffness_n_per_m(deflection)
+    Cz[1, spindle] = 1.0
+    Cz[2, 2 * m.nv] = 1.0
+    return MultibodyLinearisation(Az, Bz, Cz, m.opt.timestep, float(plant.last_voltage_v[0]),
+                                  float(plant.clamp_force_n[0]))

@@ -1,0 +1,210 @@
+"""The closed-loop runner: a scenario drives a plant, a controller closes the loop.
+
+Per control period ``dt`` (the plant's ``control_period_s``), at time ``t_k``:
+
+1. the scenario sets the friction coefficient, the bench drum's speed demand
+   and any fault due by ``t_k`` on the plant;
+2. the controller turns the demand and the measurement of ``t_k`` into a motor
+   voltage (``controller.update``);
+3. the plant advances to ``t_{k+1}`` (``plant.step``), and one row is recorded
+   at ``t_{k+1}``: the true states after the step, the measurement the plant
+   returns, the voltage applied during the step, the demand and trajectory of
+   the step.
+
+Every recorded series has shape ``(T, B)`` (``t_s``: ``(T,)``), so a batch
+runs as one call; :func:`batch_member` picks one simulation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .params import BrakeParameters
+from .plant import BrakePlant
+from .scenarios import Scenario
+
+__all__ = ["run_closed_loop", "make_plant", "batch_member", "COLUMNS", "PLANT_KINDS"]
+
+PLANT_KINDS = ("mujoco", "linear")
+
+#: Recorded series, in CSV order (``t_s`` first).
+COLUMNS = (
+    "t_s",
+    "demand_n",
+    "trajectory_n",
+    "clamp_force_n",
+    "clamp_force_measured_n",
+    "motor_angle_rad",
+    "motor_angle_measured_rad",
+    "motor_speed_rad_s",
+    "motor_current_a",
+    "motor_current_demand_a",
+    "motor_voltage_v",
+    "motor_power_w",
+    "battery_current_a",
+    "wedge_position_m",
+    "brake_torque_nm",
+    "mu",
+    "disc_speed_rad_s",
+    "wheel_direction",
+    "diagnosis_flag",
+)
+
+#: ``on_sample(t_s, plant, row)``: called after every recorded step; ``row`` maps
+#: the column names to arrays of shape (B,) (``t_s``: a float).
+SampleHook = Callable[[float, BrakePlant, dict], None]
+
+
+def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int | None = 0,
+               control_period_s: float = 1e-4) -> BrakePlant:
+    """The plant a scenario needs: ``"mujoco"`` (:class:`MujocoPlant`) or ``"linear"`` (:class:`ReducedPlant`).
+
+    Batch size and disc mode come from the scenario; the reduced plant is
+    linearised (backward rod, nonlinear caliper) at the scenario's largest demand.
+    """
+    if kind == "mujoco":
+        from .mujoco_plant import MujocoPlant
+
+        return MujocoPlant(params, batch_size=scenario.batch_size, control_period_s=control_period_s,
+                           disc_mode=scenario.disc_mode, seed=seed)
+    if kind == "linear":
+        from .reduced_plant import ReducedPlant
+
+        operating = max(max(scenario.demand_n.values), 1e3)
+        return ReducedPlant(params, batch_size=scenario.batch_size, control_period_s=control_period_s,
+                            operating_clamp_force_n=operating, disc_mode=scenario.disc_mode, seed=seed)
+    raise ValueError(f"unknown plant {kind!r}; known: {', '.join(PLANT_KINDS)}")
+
+
+def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: dict) -> None:
+    mu = scenario.mu_at(t_s)
+    if not np.array_equal(mu, state.get("mu")):
+        plant.set_friction(mu)
+        state["mu"] = mu
+    if scenario.disc_mode == "bench":
+        w = scenario.disc_speed_rad_s(t_s)
+        if w != state["disc_target"]:
+            # The drum's speed control follows a new target (the reduced plant takes it at once).
+            if hasattr(plant, "set_disc_target"):
+                plant.set_disc_target(w)
+            else:
+                plant.set_disc_speed(w)
+            state["disc_target"] = w
+    for i, fault in enumerate(scenario.faults):
+        if i not in state["faults_done"] and t_s >= fault.time_s - 1e-12:
+            if fault.kind == "stuck-force-sensor":
+                plant.sensors.stuck_value_n = np.asarray(state["last_measured_force_n"], dtype=float).copy()
+            state["faults_done"].add(i)
+
+
+def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, duration_s: float | None = None,
+                    record_every: int = 1, on_sample: SampleHook | None = None,
+                    progress: Callable[[int, int], None] | None = None) -> dict[str, np.ndarray]:
+    """Run a scenario in closed loop; return the recorded time series.
+
+    Parameters
+    ----------
+    plant : a :class:`ewb_mj.plant.BrakePlant` whose batch size is the
+        scenario's (``scenario.batch_size``) and whose disc mode matches; it is reset.
+    controller : a :class:`controllers.base.BrakeController`; it is reset, and
+        its trajectory generator switched to the scenario's mode when it has
+        ``set_trajectory_mode``.
+    scenario : the :class:`ewb_mj.scenarios.Scenario`.
+    duration_s : override of the scenario's duration, s.
+    record_every : record one row every this many control periods.
+    on_sample : hook called after every recorded step, ``on_sample(t_s, plant, row)``
+        (e.g. a Rerun recorder logging ``plant.data[0]``).
+    progress : called as ``progress(done_steps, total_steps)`` every 500 steps and at the end.
+
+    Returns
+    -------
+    dict
+        :data:`COLUMNS` -> arrays; ``t_s`` has shape (T,), the others (T, B)
+        (``diagnosis_flag`` bool), plus ``diagnosis_time_s`` (B,) (NaN: never raised).
+    """
+    b = plant.batch_size
+    if b != scenario.batch_size:
+        raise ValueError(f"plant batch size {b} does not match the scenario's {scenario.batch_size}")
+    mode = getattr(plant, "disc_mode", "bench")
+    if mode != scenario.disc_mode:
+        raise ValueError(f"scenario {scenario.name!r} needs disc_mode={scenario.disc_mode!r}, the plant has {mode!r}")
+    if record_every < 1:
+        raise ValueError(f"record_every: must be >= 1, got {record_every}")
+    duration = scenario.duration_s if duration_s is None else float(duration_s)
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration: must be > 0 s, got {duration}")
+    dt = plant.control_period_s
+    n_steps = int(round(duration / dt))
+    n_rows = n_steps // record_every
+
+    plant.reset()
+    controller.reset(b)
+    if hasattr(controller, "set_trajectory_mode"):
+        controller.set_trajectory_mode(scenario.trajectory_mode)
+    plant.set_disc_speed(scenario.disc_speed_rad_s(0.0))
+    state: dict = {"faults_done": set(), "disc_target": scenario.disc_speed_rad_s(0.0)}
+    _apply_scenario(plant, scenario, 0.0, state)
+    measurement = plant.measure()
+
+    out = {name: np.zeros((n_rows, b)) for name in COLUMNS if name != "t_s"}
+    out["t_s"] = np.zeros(n_rows)
+    out["diagnosis_flag"] = np.zeros((n_rows, b), dtype=bool)
+    row_i = 0
+    for k in range(n_steps):
+        t = k * dt
+        state["last_measured_force_n"] = measurement.clamp_force_n
+        _apply_scenario(plant, scenario, t, state)
+        demand = np.full(b, scenario.demand_n(t))
+        voltage = controller.update(t, demand, measurement)
+        measurement = plant.step(voltage)
+        if (k + 1) % record_every == 0 and row_i < n_rows:
+            x = plant.true_state
+            row = {
+                "demand_n": demand,
+                "trajectory_n": np.asarray(controller.trajectory_n, dtype=float),
+                "clamp_force_n": plant.clamp_force_n,
+                "clamp_force_measured_n": measurement.clamp_force_n,
+                "motor_angle_rad": x[:, 2],
+                "motor_angle_measured_rad": measurement.motor_angle_rad,
+                "motor_speed_rad_s": x[:, 3],
+                "motor_current_a": x[:, 4],
+                "motor_current_demand_a": np.asarray(getattr(controller, "current_demand_a", np.full(b, np.nan)),
+                                                     dtype=float),
+                "motor_voltage_v": plant.last_voltage_v,
+                "motor_power_w": plant.motor_power_w,
+                "battery_current_a": plant.battery_current_a,
+                "wedge_position_m": x[:, 0],
+                "brake_torque_nm": plant.brake_torque_nm,
+                "mu": plant.friction_coefficient,
+                "disc_speed_rad_s": plant.disc_speed_rad_s,
+                "wheel_direction": measurement.wheel_direction,
+                "diagnosis_flag": np.asarray(controller.diagnosis_flag, dtype=bool),
+            }
+            t_row = (k + 1) * dt
+            out["t_s"][row_i] = t_row
+            for name, value in row.items():
+                out[name][row_i] = value
+            row_i += 1
+            if on_sample is not None:
+                on_sample(t_row, plant, row)
+        if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n_steps):
+            progress(k + 1, n_steps)
+    out["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
+    return out
+
+
+def batch_member(series: dict[str, np.ndarray], index: int) -> dict[str, np.ndarray]:
+    """One simulation of a batch run: every (T, B) series as (T,)."""
+    out = {}
+    for name, value in series.items():
+        if name == "t_s":
+            out[name] = value
+        elif value.ndim == 2:
+            out[name] = value[:, index]
+        elif value.ndim == 1 and name != "t_s":
+            out[name] = value[index]
+        else:
+            out[name] = value
+    return out

@@ -1,0 +1,284 @@
+"""Closed-loop scenarios: what the driver demands, what the road and the rig do.
+
+A :class:`Scenario` is data: piecewise-linear profiles of the force demand,
+the friction coefficient and the bench drum's speed against time, the disc
+mode (``bench``: the drum holds the disc speed; ``free``: the rig inertia is
+braked), the trajectory generator's mode, and injected faults. The runner
+(:func:`ewb_mj.runner.run_closed_loop`) applies it to a plant; the metrics
+(:mod:`ewb_mj.metrics`) read the step and hold windows from it.
+
+``build_scenario(name, params, ...)`` makes one of :data:`SCENARIO_NAMES`; the
+direction sets the sign of the disc speed (``reversal`` starts in that
+direction and turns to the other).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .params import BrakeParameters
+
+__all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "build_scenario", "FAULT_KINDS", "DIRECTIONS"]
+
+DIRECTIONS = ("forward", "backward")
+FAULT_KINDS = ("stuck-force-sensor",)
+
+#: 100 km/h at the wheel's rolling radius.
+STOP_SPEED_KMH = 100.0
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A piecewise-linear function of time given by breakpoints (held constant outside).
+
+    A step is two breakpoints at the same time: the later one wins from that time on.
+    """
+
+    times_s: tuple[float, ...]
+    values: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.times_s) != len(self.values) or not self.times_s:
+            raise ValueError("profile: needs as many values as times, at least one")
+        if any(b < a for a, b in zip(self.times_s, self.times_s[1:])):
+            raise ValueError("profile: times must be non-decreasing")
+        if not all(math.isfinite(v) for v in (*self.times_s, *self.values)):
+            raise ValueError("profile: times and values must be finite")
+
+    @staticmethod
+    def constant(value: float) -> Profile:
+        return Profile((0.0,), (float(value),))
+
+    def __call__(self, t_s: float) -> float:
+        t, v = self.times_s, self.values
+        if t_s <= t[0]:
+            return v[0]
+        if t_s >= t[-1]:
+            return v[-1]
+        i = int(np.searchsorted(t, t_s, side="right"))  # t[i-1] <= t_s < t[i]
+        t0, t1, v0, v1 = t[i - 1], t[i], v[i - 1], v[i]
+        if t1 == t0:
+            return v1
+        return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
+
+    def sample(self, times_s: np.ndarray) -> np.ndarray:
+        return np.array([self(float(t)) for t in times_s])
+
+    def constant_segments(self, end_s: float) -> list[tuple[float, float, float]]:
+        """``(start_s, end_s, value)`` of the intervals where the profile is constant."""
+        t = list(self.times_s) + [max(end_s, self.times_s[-1])]
+        v = list(self.values) + [self.values[-1]]
+        out = []
+        for i in range(len(t) - 1):
+            if v[i] == v[i + 1] and t[i + 1] > t[i]:
+                start, stop = t[i], min(t[i + 1], end_s)
+                if out and out[-1][1] == start and out[-1][2] == v[i]:
+                    start = out.pop()[0]
+                if stop > start:
+                    out.append((start, stop, v[i]))
+        return out
+
+    def to_dict(self) -> dict:
+        return {"times_s": list(self.times_s), "values": list(self.values)}
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault injected at a time. ``stuck-force-sensor``: the force reading freezes at its last value."""
+
+    time_s: float
+    kind: str = "stuck-force-sensor"
+
+    def __post_init__(self) -> None:
+        if self.kind not in FAULT_KINDS:
+            raise ValueError(f"fault: kind must be one of {', '.join(FAULT_KINDS)}, got {self.kind!r}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop experiment (SI units).
+
+    Attributes
+    ----------
+    name : registry name.
+    description : one line.
+    duration_s : simulated time, s.
+    demand_n : clamp-force demand against time, N.
+    mu : friction coefficient against time (ignored for batch members of ``batch_mu``).
+    disc_speed_rad_s : bench drum speed demand against time (``bench``), or the
+        initial disc speed at t = 0 (``free``), rad/s (sign: direction).
+    disc_mode : ``"bench"`` or ``"free"``.
+    trajectory_mode : the trajectory generator's mode, ``"comfort"`` or ``"abs"``.
+    faults : injected faults.
+    batch_mu : one constant mu per batch member (``mu-sweep``), or None.
+    step_time_s : time of the step the step metrics refer to (None: no step metrics).
+    step_from_n, step_to_n : the step's demand before and after, N.
+    hold_window_s : (start, end) of the hold the hold metrics refer to.
+    ramp_window_s : (start, end) of the ramp for the ramp RMS error, or None.
+    """
+
+    name: str
+    description: str
+    duration_s: float
+    demand_n: Profile
+    mu: Profile
+    disc_speed_rad_s: Profile
+    disc_mode: str = "bench"
+    trajectory_mode: str = "comfort"
+    faults: tuple[Fault, ...] = ()
+    batch_mu: tuple[float, ...] | None = None
+    step_time_s: float | None = None
+    step_from_n: float = 0.0
+    step_to_n: float = 0.0
+    hold_window_s: tuple[float, float] | None = None
+    ramp_window_s: tuple[float, float] | None = None
+    direction: str = "forward"
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def batch_size(self) -> int:
+        return 1 if self.batch_mu is None else len(self.batch_mu)
+
+    def mu_at(self, t_s: float) -> np.ndarray:
+        """Friction coefficient of every batch member at a time, shape (B,)."""
+        if self.batch_mu is not None:
+            return np.asarray(self.batch_mu, dtype=float)
+        return np.array([self.mu(t_s)])
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "description": self.description,
+            "duration_s": self.duration_s,
+            "direction": self.direction,
+            "disc_mode": self.disc_mode,
+            "trajectory_mode": self.trajectory_mode,
+            "demand_n": self.demand_n.to_dict(),
+            "mu": self.mu.to_dict(),
+            "disc_speed_rad_s": self.disc_speed_rad_s.to_dict(),
+            "faults": [{"time_s": f.time_s, "kind": f.kind} for f in self.faults],
+            "batch_mu": list(self.batch_mu) if self.batch_mu is not None else None,
+            "step_time_s": self.step_time_s,
+            "step_from_n": self.step_from_n,
+            "step_to_n": self.step_to_n,
+            "hold_window_s": list(self.hold_window_s) if self.hold_window_s else None,
+            "ramp_window_s": list(self.ramp_window_s) if self.ramp_window_s else None,
+            **self.extra,
+        }
+
+
+SCENARIO_NAMES = ("step", "step-40kN", "steps-1-5-1kN", "ramp-15kN", "mu-sweep", "reversal", "fade", "stop",
+                  "stuck-sensor")
+
+#: Step time of the step scenarios, s (a short released lead-in is on record).
+T_STEP_S = 0.05
+
+
+def _step(value_n: float, t_s: float = T_STEP_S) -> Profile:
+    return Profile((0.0, t_s, t_s), (0.0, 0.0, float(value_n)))
+
+
+def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direction: str = "forward",
+                   demand_n: float | None = None, duration_s: float | None = None) -> Scenario:
+    """Build a named scenario.
+
+    Parameters
+    ----------
+    name : one of :data:`SCENARIO_NAMES`.
+    params : parameter set (bench speed, wheel radius).
+    mu : friction coefficient of the scenarios with a constant mu (``mu-sweep``
+        and ``fade`` set their own).
+    direction : ``"forward"`` or ``"backward"`` (``reversal``: the initial one).
+    demand_n : demand of ``step`` (default 10 kN), and of ``reversal``, ``fade``,
+        ``stop``, ``mu-sweep`` and ``stuck-sensor`` when given.
+    duration_s : override the scenario's duration, s.
+    """
+    if name not in SCENARIO_NAMES:
+        raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)}")
+    if direction not in DIRECTIONS:
+        raise ValueError(f"direction: must be forward or backward, got {direction!r}")
+    if not (math.isfinite(mu) and 0.0 <= mu <= 1.5):
+        raise ValueError(f"mu: must be in [0, 1.5], got {mu}")
+    if demand_n is not None and not (math.isfinite(demand_n) and 0.0 <= demand_n <= params.force_sensor_range_n):
+        raise ValueError(f"demand: must be in [0, {params.force_sensor_range_n:g}] N, got {demand_n}")
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration: must be > 0 s, got {duration_s}")
+    sign = 1.0 if direction == "forward" else -1.0
+    bench = Profile.constant(sign * params.bench_disc_speed_rad_s)
+    const_mu = Profile.constant(mu)
+    common = {"direction": direction}
+
+    if name in ("step", "step-40kN", "mu-sweep"):
+        force = {"step": 10e3, "step-40kN": 40e3, "mu-sweep": 10e3}[name]
+        if demand_n is not None and name != "step-40kN":
+            force = demand_n
+        dur = duration_s or (0.8 if name == "step-40kN" else 0.6)
+        s = Scenario(
+            name=name,
+            description={"step": f"step to {force / 1e3:g} kN at mu = {mu:g}",
+                         "step-40kN": f"40 kN step at mu = {mu:g} (Fig. 16)",
+                         "mu-sweep": f"{force / 1e3:g} kN steps at mu = 0, 0.25, 0.5, 0.75, 1 (Figs. 14, 15)"}[name],
+            duration_s=dur, demand_n=_step(force), mu=const_mu, disc_speed_rad_s=bench,
+            trajectory_mode="comfort" if name == "step-40kN" else "abs",
+            batch_mu=(0.0, 0.25, 0.5, 0.75, 1.0) if name == "mu-sweep" else None,
+            step_time_s=T_STEP_S, step_from_n=0.0, step_to_n=force, hold_window_s=(T_STEP_S, dur), **common)
+        return s
+
+    if name == "steps-1-5-1kN":
+        dur = duration_s or 1.4
+        demand = Profile((0.0, T_STEP_S, T_STEP_S, 0.45, 0.45, 0.9, 0.9), (0.0, 0.0, 1e3, 1e3, 5e3, 5e3, 1e3))
+        return Scenario(name=name, description=f"1 kN, step to 5 kN and back to 1 kN at mu = {mu:g} (Fig. 18)",
+                        duration_s=dur, demand_n=demand, mu=const_mu, disc_speed_rad_s=bench,
+                        trajectory_mode="comfort", step_time_s=0.45, step_from_n=1e3, step_to_n=5e3,
+                        hold_window_s=(0.45, 0.9), **common)
+
+    if name == "ramp-15kN":
+        dur = duration_s or 2.3
+        demand = Profile((0.0, 0.1, 1.1, 2.1), (0.0, 0.0, 15e3, 0.0))
+        return Scenario(name=name, description=f"ramp to 15 kN in 1 s and back at mu = {mu:g} (Fig. 19)",
+                        duration_s=dur, demand_n=demand, mu=const_mu, disc_speed_rad_s=bench,
+                        trajectory_mode="comfort", ramp_window_s=(0.1, 2.1), **common)
+
+    if name == "reversal":
+        force = demand_n if demand_n is not None else 10e3
+        dur = duration_s or 1.2
+        w = sign * params.bench_disc_speed_rad_s
+        return Scenario(name=name, description=f"{force / 1e3:g} kN held while the wheel reverses at 0.5 s "
+                                               f"(mu = {mu:g})",
+                        duration_s=dur, demand_n=_step(force), mu=const_mu,
+                        disc_speed_rad_s=Profile((0.0, 0.5, 0.6), (w, w, -w)), trajectory_mode="comfort",
+                        step_time_s=T_STEP_S, step_from_n=0.0, step_to_n=force, hold_window_s=(0.6, dur),
+                        **common)
+
+    if name == "fade":
+        force = demand_n if demand_n is not None else 20e3
+        dur = duration_s or 1.4
+        return Scenario(name=name, description=f"{force / 1e3:g} kN while mu fades from 0.4 to 0.15 (0.4 s to 1.0 s)",
+                        duration_s=dur, demand_n=_step(force), mu=Profile((0.0, 0.4, 1.0), (0.4, 0.4, 0.15)),
+                        disc_speed_rad_s=bench, trajectory_mode="comfort", step_time_s=T_STEP_S,
+                        step_from_n=0.0, step_to_n=force, hold_window_s=(1.0, dur), **common)
+
+    if name == "stop":
+        force = demand_n if demand_n is not None else 25e3
+        dur = duration_s or 1.6
+        w0 = sign * STOP_SPEED_KMH / 3.6 / params.wheel_radius_m
+        return Scenario(name=name, description=f"stop of the rig inertia from {STOP_SPEED_KMH:g} km/h with "
+                                               f"{force / 1e3:g} kN at mu = {mu:g}",
+                        duration_s=dur, demand_n=_step(force), mu=const_mu, disc_speed_rad_s=Profile.constant(w0),
+                        disc_mode="free", trajectory_mode="abs", step_time_s=T_STEP_S, step_from_n=0.0,
+                        step_to_n=force, hold_window_s=(T_STEP_S, dur),
+                        extra={"initial_speed_kmh": STOP_SPEED_KMH}, **common)
+
+    # stuck-sensor
+    force = demand_n if demand_n is not None else 10e3
+    dur = duration_s or 0.7
+    t_fault = 0.4
+    demand = Profile((0.0, T_STEP_S, T_STEP_S, t_fault, t_fault), (0.0, 0.0, force, force, 1.5 * force))
+    return Scenario(name=name, description=f"{force / 1e3:g} kN; at {t_fault:g} s the force sensor freezes and the "
+                                           f"demand rises to {1.5 * force / 1e3:g} kN",
+                    duration_s=dur, demand_n=demand, mu=const_mu, disc_speed_rad_s=bench, trajectory_mode="comfort",
+                    faults=(Fault(t_fault, "stuck-force-sensor"),), step_time_s=T_STEP_S, step_from_n=0.0,
+                    step_to_n=force, hold_window_s=(T_STEP_S, t_fault), **common)
