@@ -1,0 +1,67 @@
+"""Hybrid controller: the cascade's inner current loop at the fast rate, with the
+PI state feedback replacing the rate and force loops at a lower rate (the
+paper's proposal, "CONTROLLER CONCEPT", last paragraph).
+
+The state feedback is designed on the reduced model whose input is the current
+demand (the closed current loop ``i' = w_c (i_ref - i)`` replaces the winding
+equation), at
+``sample_time_s`` (1 ms by default); its output is a current demand, limited
+simply by clipping it (the cascade's way), and the PI current loop of
+:class:`controllers.cascaded.CurrentLoop` turns it into the motor voltage every
+base period.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ewb_mj.params import BrakeParameters
+from ewb_mj.plant import Measurement
+
+from .cascaded import CurrentLoop
+from .state_feedback import StateFeedbackController
+
+__all__ = ["HybridController", "make_hybrid"]
+
+
+class HybridController(StateFeedbackController):
+    """PI state feedback at a low rate on top of the fast current loop.
+
+    Parameters
+    ----------
+    params : parameter set.
+    base_period_s : period of :meth:`update` and of the current loop, s.
+    sample_time_s : state-feedback sample time, s.
+    current_bandwidth_rad_s : bandwidth of the PI current loop, rad/s.
+    current_limit_a : limit of the current demand, A.
+    """
+
+    name = "hybrid"
+
+    def __init__(self, params: BrakeParameters, base_period_s: float = 1e-4, *, sample_time_s: float = 1e-3,
+                 current_bandwidth_rad_s: float = 3000.0, current_limit_a: float = 80.0,
+                 design_options: dict | None = None, **options) -> None:
+        opts = {"input_kind": "current", "voltage_scale_v": 80.0, "current_bandwidth_rad_s": current_bandwidth_rad_s}
+        opts.update(design_options or {})
+        self.current_loop = CurrentLoop(params, base_period_s, current_bandwidth_rad_s)
+        super().__init__(params, base_period_s, sample_time_s=sample_time_s, outer_pi=True,
+                         current_limit_a=current_limit_a, design_options=opts, **options)
+        self.name = "hybrid"
+
+    def reset(self, batch_size: int) -> None:
+        super().reset(batch_size)
+        self.current_loop.reset(self.batch_size)
+        self.current_demand_a = np.zeros(self.batch_size)
+
+    def _limit(self, u: np.ndarray, current_a: np.ndarray, speed_rad_s: np.ndarray) -> np.ndarray:
+        """Current limiting by limiting the current demand."""
+        return np.clip(u, -self.current_limit_a, self.current_limit_a)
+
+    def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:
+        self.current_demand_a = super().update(t_s, demand_n, measurement)
+        return self.current_loop.update(self.current_demand_a, measurement.motor_current_a, self._x_hat[:, 3])
+
+
+def make_hybrid(params: BrakeParameters, base_period_s: float = 1e-4, **options) -> HybridController:
+    """The hybrid controller (current loop at the base rate, state feedback at 1 ms)."""
+    return HybridController(params, base_period_s, **options)
