@@ -271,7 +271,10 @@ class StateFeedbackController(BrakeController):
     trajectory_mode : ``"comfort"`` or ``"abs"``.
     reference_time_constant_s : time constant of the TG's comfort shaping
         (critically damped, second order), s; 0 disables it.
-    pi_gain, pi_integral_per_s : outer PI on the force error (N per N, 1/s).
+    pi_gain, pi_integral_per_s : an additional outer PI on the force error (N
+        per N, 1/s) on top of the integral designed into the regulator (0: off).
+    release_threshold_n : below this reference the brake counts as released
+        and the integrators are held at zero, N.
     """
 
     name = "state-feedback"
@@ -279,7 +282,8 @@ class StateFeedbackController(BrakeController):
     def __init__(self, params: BrakeParameters, base_period_s: float = 1e-4, *, sample_time_s: float | None = None,
                  outer_pi: bool = True, current_limit_a: float = 80.0, power_limit_w: float | None = None,
                  trajectory_mode: str = "comfort", reference_time_constant_s: float = 0.025,
-                 pi_gain: float = 0.0, pi_integral_per_s: float = 0.0, design_options: dict | None = None) -> None:
+                 pi_gain: float = 0.0, pi_integral_per_s: float = 0.0, release_threshold_n: float = 200.0,
+                 design_options: dict | None = None) -> None:
         super().__init__(base_period_s)
         self.params = params
         ts = base_period_s if sample_time_s is None else sample_time_s
@@ -294,6 +298,7 @@ class StateFeedbackController(BrakeController):
         self.reference_time_constant_s = float(reference_time_constant_s)
         self.pi_gain = float(pi_gain)
         self.pi_integral_per_s = float(pi_integral_per_s)
+        self.release_threshold_n = float(release_threshold_n)
         opts = dict(design_options or {})
         opts.setdefault("integral", outer_pi)
         self.designs = {
@@ -392,8 +397,15 @@ class StateFeedbackController(BrakeController):
             u = u_ss - (x_hat - x_ss) @ d.K - d.k_integral * self._z[sel]
             u_lim = self._limit(u, m.motor_current_a[sel], x_hat[:, 3])
             if self.outer_pi:
-                # Conditional integration: hold the integrators while the command is limited.
+                # Conditional integration: hold the integrators while the command is
+                # limited, and keep them at zero while released: the force sensor
+                # reads only positive forces (its noise is clipped at 0), so an
+                # integral at zero demand would wind the wedge onto the other flank.
                 free = np.abs(u_lim - u) < 1e-9
+                released = ref[sel] < self.release_threshold_n
+                self._z[sel] = np.where(released, 0.0, self._z[sel])
+                self._pi_integral[sel] = np.where(released, 0.0, self._pi_integral[sel])
+                free &= ~released
                 error = ref[sel] - m.clamp_force_n[sel]
                 self._z[sel] = np.where(free, self._z[sel] + self.sample_time_s * error, self._z[sel])
                 self._pi_integral[sel] = np.where(

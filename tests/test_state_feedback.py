@@ -1,0 +1,98 @@
+"""PI state feedback on the multibody plant (issue 3), measured from written
+time series; the closed loop's static gain against mu from the linear analysis."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers import make_controller
+from controllers.state_feedback import closed_loop_static_gain, design_state_feedback
+from ewb_mj.metrics import read_timeseries_csv, step_metrics, timeseries_csv
+from ewb_mj.runner import COLUMNS, make_plant, run_closed_loop
+from ewb_mj.scenarios import build_scenario
+
+MUS = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+def _sweep(params, controller, tmp_path, plant="mujoco", direction="forward"):
+    """Run the mu-sweep (a batch of five) and read each member back from its CSV."""
+    scenario = build_scenario("mu-sweep", params, direction=direction)
+    series = run_closed_loop(make_plant(plant, params, scenario), make_controller(controller, params), scenario)
+    members = []
+    for b, _mu in enumerate(scenario.batch_mu):
+        one = {k: (v if k == "t_s" or np.ndim(v) < 2 else v[:, b]) for k, v in series.items() if k in COLUMNS}
+        path = tmp_path / f"{controller}-{plant}-{direction}-{b}.csv"
+        path.write_text(timeseries_csv(one, COLUMNS))
+        members.append(read_timeseries_csv(path))
+    metrics = [step_metrics(m["t_s"], m["clamp_force_n"], scenario.step_time_s, 0.0, scenario.step_to_n,
+                            scenario.duration_s) for m in members]
+    return scenario, members, metrics
+
+
+@pytest.fixture(scope="module")
+def no_pi_sweep(params, tmp_path_factory):
+    return _sweep(params, "state-feedback-no-pi", tmp_path_factory.mktemp("nopi"))
+
+
+@pytest.fixture(scope="module")
+def pi_sweep(params, tmp_path_factory):
+    return _sweep(params, "state-feedback", tmp_path_factory.mktemp("pi"))
+
+
+def test_design_is_stable_for_every_mu_and_gain_rises_with_mu(params):
+    design = design_state_feedback(params, integral=False)
+    grid = np.linspace(0.0, 1.0, 21)
+    gain = closed_loop_static_gain(params, design, grid)
+    assert np.all(gain[:, 1] < 1.0), "closed loop unstable for some mu"
+    assert gain[-1, 0] == pytest.approx(1.0, abs=1e-6)  # exact at the design point
+    assert np.all(np.diff(gain[:, 0]) > 0)  # less self-reinforcement, less force
+    lqi = design_state_feedback(params, integral=True)
+    gain_i = closed_loop_static_gain(params, lqi, grid)
+    assert np.all(gain_i[:, 1] < 1.0)
+    assert np.allclose(gain_i[:, 0], 1.0, atol=1e-6)  # integral action: no static error
+
+
+def test_no_pi_fig14(params, no_pi_sweep):
+    scenario, members, metrics = no_pi_sweep
+    finals = [m["steady_state_force_n"] for m in metrics]
+    for member in members:  # stable: bounded and settled
+        tail = member["clamp_force_n"][-1000:]
+        assert np.ptp(tail) < 0.02 * scenario.step_to_n
+    at_one = metrics[-1]
+    assert at_one["overshoot_pct"] < 1.0
+    assert 0.08 <= at_one["rise_time_s"] <= 0.12
+    assert np.all(np.diff(finals) > 0), finals  # monotonic in mu
+    # The multibody steady states follow the linear analysis (observer included).
+    design = design_state_feedback(params, integral=False)
+    predicted = closed_loop_static_gain(params, design, MUS)[:, 0] * scenario.step_to_n
+    assert np.allclose(finals, predicted, rtol=0.01), (finals, predicted)
+
+
+def test_complete_structure_fig15(params, pi_sweep):
+    scenario, _, metrics = pi_sweep
+    rises = np.array([m["rise_time_s"] for m in metrics])
+    for m in metrics:
+        assert m["overshoot_pct"] < 2.0
+        assert abs(m["steady_state_error_pct"]) < 1.0
+    assert rises.max() / rises.min() < 1.15, rises
+
+
+def test_backward_reaches_the_same_force_on_the_other_flank(params, tmp_path):
+    _, members, metrics = _sweep(params, "state-feedback", tmp_path, direction="backward")
+    for member, m in zip(members, metrics):
+        assert abs(m["steady_state_error_pct"]) < 1.0
+        assert m["overshoot_pct"] < 2.0
+        assert np.all(member["wedge_position_m"][-1000:] < 0)
+
+
+@pytest.mark.parametrize("controller", ["state-feedback", "hybrid"])
+def test_reduced_and_multibody_step_responses_agree(params, controller):
+    scenario = build_scenario("step", params, mu=0.4)
+    traces = {}
+    for plant in ("linear", "mujoco"):
+        series = run_closed_loop(make_plant(plant, params, scenario), make_controller(controller, params), scenario)
+        traces[plant] = series["clamp_force_n"][:, 0]
+    y, y_hat = traces["mujoco"], traces["linear"]
+    fit = 100.0 * (1.0 - np.linalg.norm(y - y_hat) / np.linalg.norm(y - y.mean()))
+    assert fit >= 95.0, fit
