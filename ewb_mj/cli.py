@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "ewb_mj.commands.params_cmd",
     "ewb_mj.commands.statics_cmd",
     "ewb_mj.commands.build_cmd",
+    "ewb_mj.commands.view_cmd",
 )
 
 

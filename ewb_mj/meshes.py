@@ -72,8 +72,9 @@ DISC_SLOT_CELLS = 3  # angular cells per slot (7.5 deg)
 #: Caliper housing wall thickness and side overhang around the pads, m.
 HOUSING_WALL_M = 0.008
 HOUSING_MARGIN_M = 0.004
-#: Radial clearance between the disc rim and the bridge, m.
+#: Radial clearance between the disc rim and the bridge, and the width of its two bars, m.
 BRIDGE_CLEARANCE_M = 0.005
+BRIDGE_BAR_WIDTH_M = 0.007
 #: Thinnest wedge block left where the flank-parallel underside meets the backing plate, m.
 WEDGE_MIN_THICKNESS_M = 0.002
 #: Motor can (on the caliper) around the spindle's far end, m.
@@ -296,9 +297,10 @@ def _pad(sign: float) -> trimesh.Trimesh:
 def _caliper(p: BrakeParameters, g: CaliperGeometry) -> trimesh.Trimesh:
     """Open housing in the caliper frame.
 
-    An inner carrier plate behind the ramps, a bridge over the disc rim, a lip
-    above the outer pad's backing plate, and the motor can with its bracket; the
-    sides (x), the disc side below the pads (-z) and the wedge stay open.
+    An inner carrier plate behind the ramps, a bridge over the disc rim (two bars
+    along the pad edges, leaving an inspection window over the pads, the wedge and
+    the ramp), a lip above the outer pad's backing plate, and the motor can with
+    its bracket; the sides (x) and the disc side below the pads (-z) stay open.
     """
     ramp = ramp_polygon(p, g)
     hw = 0.5 * PAD_WIDTH_M + BACKING_PLATE_OVERHANG_M + HOUSING_MARGIN_M
@@ -311,11 +313,13 @@ def _caliper(p: BrakeParameters, g: CaliperGeometry) -> trimesh.Trimesh:
     bridge_hi = bridge_lo + wall
     y_back = float(np.min(ramp[:, 1]))  # carrier plate under the ramp
     y_outer = g.disc_face_outer_y_m + PAD_THICKNESS_M
-    # The three closed boxes overlap without sharing a vertex (so the mesh stays
+    # The closed boxes overlap without sharing a vertex (so the mesh stays
     # watertight when a reader merges coincident vertices).
     inset = 0.5 * wall
     carrier = _box((-x_half, y_back - wall, -hh - HOUSING_MARGIN_M), (x_half, y_back, bridge_hi))
-    bridge = _box((-hw + inset, y_back - inset, bridge_lo), (hw - inset, y_outer + wall, bridge_hi - inset / 2))
+    bars = [_box((side * (hw - inset) - 0.5 * BRIDGE_BAR_WIDTH_M, y_back - inset, bridge_lo),
+                 (side * (hw - inset) + 0.5 * BRIDGE_BAR_WIDTH_M, y_outer + wall, bridge_hi - inset / 2))
+            for side in (-1.0, 1.0)]
     lip = _box((-hw, y_outer, hh + 0.001), (hw, y_outer + wall, bridge_hi))
     # Motor can around the spindle's far end, held by a bracket above the drive.
     ax = g.spindle_axis
@@ -324,7 +328,7 @@ def _caliper(p: BrakeParameters, g: CaliperGeometry) -> trimesh.Trimesh:
     can = _cylinder_along(ax, MOTOR_RADIUS_M, MOTOR_HALF_LENGTH_M, ROUND_SECTIONS, (*can_centre, 0.0))
     z_lo = NUT_RADIUS_M + 0.002
     bracket = _box((can_centre[0], y_back - wall, z_lo), (-x_half + inset, y_back, z_lo + wall))
-    return _concat([carrier, bridge, lip, can, bracket])
+    return _concat([carrier, *bars, lip, can, bracket])
 
 
 def _spindle(p: BrakeParameters, g: CaliperGeometry) -> trimesh.Trimesh:
