@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -32,7 +33,7 @@ from .builder import caliper_mjcf
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement
 
-__all__ = ["MujocoPlant", "compile_model", "DISC_MODES"]
+__all__ = ["MujocoPlant", "compile_model", "DISC_MODES", "ModelFileError", "SimulationDiverged"]
 
 DISC_MODES = ("bench", "free")
 
@@ -41,13 +42,35 @@ class SimulationDiverged(RuntimeError):
     """The multibody simulation produced a non-finite or out-of-range state."""
 
 
-def compile_model(p: BrakeParameters, disc_mode: str = "bench") -> mujoco.MjModel:
+class ModelFileError(ValueError):
+    """A user-supplied model file is missing or does not compile."""
+
+
+def compile_model(p: BrakeParameters, disc_mode: str = "bench", model_path: str | Path | None = None
+                  ) -> mujoco.MjModel:
     """Compile the caliper model (without visual meshes) for a parameter set.
 
     The rig inertia of ``disc_mode="free"`` is compiled in: MuJoCo 4.0.1 ignores
-    changes of ``dof_armature`` made after compilation.
+    changes of ``dof_armature`` made after compilation. ``model_path`` compiles
+    a given MJCF file instead (it must have the names of the built model).
     """
-    return mujoco.MjModel.from_xml_string(caliper_mjcf(p, visual_meshes=False, disc_mode=disc_mode))
+    if model_path is None:
+        return mujoco.MjModel.from_xml_string(caliper_mjcf(p, visual_meshes=False, disc_mode=disc_mode))
+    path = Path(model_path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such model file")
+    try:
+        model = mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "unknown error"
+        raise ModelFileError(f"{path}: model does not compile ({first})") from None
+    for kind, name in (("joint", "wedge_x"), ("actuator", "motor"), ("actuator", "pad_inner_friction"),
+                       ("sensor", "pad_inner_normal_force"), ("keyframe", "released")):
+        try:
+            getattr(model, kind)(name)
+        except KeyError:
+            raise ModelFileError(f"{path}: not an ewb caliper model (no {kind} {name!r})") from None
+    return model
 
 
 class MujocoPlant(BrakePlant):
@@ -62,16 +85,17 @@ class MujocoPlant(BrakePlant):
         disc speed) or ``"free"`` (the disc turns with the rig inertia and is
         braked to a stop).
     seed : sensor noise seed.
+    model_path : an MJCF file to simulate instead of the model built from ``params``.
     """
 
     def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
-                 disc_mode: str = "bench", seed: int | None = 0) -> None:
+                 disc_mode: str = "bench", seed: int | None = 0, model_path: str | Path | None = None) -> None:
         super().__init__(params, batch_size, control_period_s, seed)
         if disc_mode not in DISC_MODES:
             raise ValueError(f"disc_mode: must be one of {', '.join(DISC_MODES)}, got {disc_mode!r}")
         # One model per simulation: the friction actuators' implicit slope is set
         # per simulation and per step.
-        self.models = [compile_model(params, disc_mode)]
+        self.models = [compile_model(params, disc_mode, model_path)]
         self.models += [copy.deepcopy(self.models[0]) for _ in range(self.batch_size - 1)]
         self.model = self.models[0]
         m = self.model

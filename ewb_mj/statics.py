@@ -18,7 +18,7 @@ import math
 import mujoco
 import numpy as np
 
-from .mujoco_plant import MujocoPlant
+from .mujoco_plant import MujocoPlant, compile_model
 from .params import BrakeParameters
 from .reduced import flank_force_n, max_holdable_force_n, static_operating_point
 
@@ -76,14 +76,14 @@ class RigServo:
 
 def settle_plant(p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
                  settle_time_s: float = 0.6, disc_mode: str = "bench",
-                 disc_speed_rad_s: float | None = None) -> tuple[MujocoPlant, dict, bool]:
+                 disc_speed_rad_s: float | None = None, model_path=None) -> tuple[MujocoPlant, dict, bool]:
     """Run a one-simulation multibody plant to a held clamp force.
 
     Returns the plant at equilibrium (its last voltage holds the force), the
     reduced model's static operating point, and whether the run settled.
     """
     sign = direction_sign(direction)
-    plant = MujocoPlant(p, batch_size=1, control_period_s=p.timestep_s, disc_mode=disc_mode)
+    plant = MujocoPlant(p, batch_size=1, control_period_s=p.timestep_s, disc_mode=disc_mode, model_path=model_path)
     plant.set_friction(mu)
     speed = p.bench_disc_speed_rad_s if disc_speed_rad_s is None else disc_speed_rad_s
     plant.set_disc_speed(sign * speed)
@@ -100,7 +100,7 @@ def settle_plant(p: BrakeParameters, mu: float, direction: str, clamp_force_n: f
 
 
 def solve_statics(p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
-                  settle_time_s: float = 0.6) -> dict:
+                  settle_time_s: float = 0.6, model_path=None) -> dict:
     """Bring the multibody model to a held clamp force with the disc turning.
 
     Parameters
@@ -110,6 +110,7 @@ def solve_statics(p: BrakeParameters, mu: float, direction: str, clamp_force_n: 
     direction : ``"forward"`` or ``"backward"`` braking.
     clamp_force_n : requested clamp force, N.
     settle_time_s : simulated time of the ramp-and-hold, s.
+    model_path : an MJCF file to use instead of the model built from ``p``.
 
     Returns
     -------
@@ -123,6 +124,8 @@ def solve_statics(p: BrakeParameters, mu: float, direction: str, clamp_force_n: 
         raise ValueError(f"mu: must be in [0, 1.5], got {mu}")
     if not (math.isfinite(clamp_force_n) and 0.0 < clamp_force_n <= p.force_sensor_range_n):
         raise ValueError(f"force: must be in (0, {p.force_sensor_range_n:g}] N, got {clamp_force_n}")
+    if model_path is not None:
+        compile_model(p, model_path=model_path)  # a missing or broken file fails first
     f_max = max_holdable_force_n(p, mu, direction)
     result: dict = {
         "mu": mu,
@@ -134,7 +137,7 @@ def solve_statics(p: BrakeParameters, mu: float, direction: str, clamp_force_n: 
     if not result["holdable"]:
         return result
 
-    plant, op, settled = settle_plant(p, mu, direction, clamp_force_n, settle_time_s)
+    plant, op, settled = settle_plant(p, mu, direction, clamp_force_n, settle_time_s, model_path=model_path)
     m, d = plant.model, plant.data[0]
     k = p.motor_torque_constant_nm_per_a
 

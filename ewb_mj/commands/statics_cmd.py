@@ -41,6 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--direction", default="forward", help="forward | backward")
     p.add_argument("--force", type=finite_float, default=10e3, help="clamp force to hold, N")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--model", type=Path, default=None, metavar="FILE.xml",
+                   help="MJCF file to simulate (default: the model built from the parameters)")
     add_params_options(p)
     p.set_defaults(func=run)
     t = sub.add_parser("statics-table", help="the README's statics table and capability envelope")
@@ -61,7 +63,7 @@ def _check(args: argparse.Namespace, force_range_n: float) -> None:
 def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     _check(args, params.force_sensor_range_n)
-    result = solve_statics(params, args.mu, args.direction, args.force)
+    result = solve_statics(params, args.mu, args.direction, args.force, model_path=args.model)
     if args.json:
         print(dumps(result))
         return 0

@@ -1,0 +1,78 @@
+"""The command line: one-line errors with exit code 2, and valid answers (issue 2)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def ewb(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ewb_mj.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--mu", "-0.1"], "--mu"),
+        (["--mu", "nan"], "--mu"),
+        (["--force", "1e9"], "--force"),
+        (["--direction", "sideways"], "--direction"),
+        (["--model", "/nonexistent/ewb_caliper.xml"], "no such model file"),
+        (["--set", "wedge_angle_rad=0.9"], "wedge_angle_rad"),
+        (["--set", "colour=red"], "unknown parameter"),
+    ],
+)
+def test_statics_bad_input_is_one_line_exit_2(args, needle):
+    r = ewb("statics", *args)
+    assert r.returncode == 2
+    assert r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in r.stderr
+
+
+def test_broken_model_file_is_refused(tmp_path):
+    bad = tmp_path / "broken.xml"
+    bad.write_text("<mujoco><worldbody><body><geom type='box'/></body></worldbody>")
+    r = ewb("statics", "--model", str(bad))
+    assert r.returncode == 2 and "does not compile" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_unholdable_force_is_an_answer(params):
+    r = ewb("statics", "--mu", "1.0", "--force", "40000", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["holdable"] is False
+    # 40 kN at mu = 1 needs (L/2 pi) cos(a) (mu - tan a) F_N = 3.8 N m > 2.4 N m stall.
+    assert 20e3 < out["max_holdable_force_n"] < 40e3
+
+
+def test_statics_json_has_the_documented_keys(params):
+    r = ewb("statics", "--mu", "0.4", "--direction", "forward", "--force", "20000", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["holdable"] is True
+    for key in ("clamp_force_n", "spindle_force_n", "motor_torque_nm", "motor_current_a", "analytic_spindle_force_n",
+                "pad_friction_ratio", "brake_torque_nm", "ramp_forward_force_n", "ramp_backward_force_n",
+                "max_penetration_m", "caliper_deflection_m", "wedge_position_m"):
+        assert key in out and isinstance(out[key], float), key
+    assert out["clamp_force_n"] == pytest.approx(20e3, rel=1e-3)
+
+
+def test_committed_model_file_drives_the_same_statics(params):
+    r = ewb("statics", "--mu", "0.4", "--force", "20000", "--json", "--model", "models/ewb_caliper.xml")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["pad_friction_ratio"] == pytest.approx(0.4, rel=0.01)
+
+
+def test_params_json_si_keys():
+    r = ewb("params", "--json")
+    assert r.returncode == 0
+    out = json.loads(r.stdout)
+    for key in ("wedge_angle_rad", "caliper_stiffness_n_per_m", "screw_lead_m", "supply_voltage_v",
+                "effective_radius_m"):
+        assert key in out

@@ -1,0 +1,51 @@
+"""The committed MJCF is what the builder writes, and it follows the layout the issue asks for."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from ewb_mj.builder import REPO_ROOT, caliper_mjcf, scene_mjcf
+
+
+def test_committed_model_equals_builder_output(params):
+    assert (REPO_ROOT / "models" / "ewb_caliper.xml").read_text() == caliper_mjcf(params)
+    assert (REPO_ROOT / "models" / "scene.xml").read_text() == scene_mjcf()
+
+
+def test_model_has_the_named_parts():
+    model = mujoco.MjModel.from_xml_path(str(REPO_ROOT / "models" / "ewb_caliper.xml"))
+    for body in ("disc", "caliper", "pad_inner", "pad_outer", "wedge", "spindle", "nut", "rod"):
+        model.body(body)
+    for geom in ("ramp_forward", "ramp_backward"):
+        assert model.geom(geom).type[0] == mujoco.mjtGeom.mjGEOM_BOX  # primitive collision
+    assert model.eq("rod_wedge").type[0] == mujoco.mjtEq.mjEQ_CONNECT
+    assert model.keyframe("released") is not None
+    # Every mesh geom is visual only.
+    for g in range(model.ngeom):
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            assert model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0
+
+
+def test_flanks_are_at_plus_minus_alpha(params):
+    model = mujoco.MjModel.from_xml_string(caliper_mjcf(params, visual_meshes=False))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    for name, sign in (("ramp_forward", 1), ("ramp_backward", -1)):
+        x_axis = data.geom_xmat[model.geom(name).id].reshape(3, 3)[:, 0]
+        assert math.atan2(x_axis[1], x_axis[0]) == pytest.approx(sign * params.wedge_angle_rad, abs=1e-7)
+    # Spindle axis parallel to the forward flank (beta = alpha).
+    axis = model.jnt_axis[model.joint("spindle_rotation").id]
+    assert math.atan2(axis[1], axis[0]) == pytest.approx(params.wedge_angle_rad, abs=1e-7)
+
+
+def test_wedge_angle_changes_the_flanks(params):
+    other = params.replace(wedge_angle_rad=math.radians(15))
+    model = mujoco.MjModel.from_xml_string(caliper_mjcf(other, visual_meshes=False))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    x_axis = data.geom_xmat[model.geom("ramp_forward").id].reshape(3, 3)[:, 0]
+    assert np.degrees(math.atan2(x_axis[1], x_axis[0])) == pytest.approx(15.0, abs=1e-6)
