@@ -31,6 +31,10 @@ Entity layout
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import sys
+import warnings
 from pathlib import Path
 from types import TracebackType
 
@@ -54,6 +58,8 @@ __all__ = [
     "FRICTION_ENTITY",
     "exaggerated_poses",
     "released_positions",
+    "viewer_available",
+    "viewer_executable",
 ]
 
 #: Arrow length per newton of force, m/N (1 mm per kN).
@@ -136,6 +142,19 @@ def _flat_mesh(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return vertices, triangles, np.repeat(normals, 3, axis=0).astype(np.float32)
 
 
+def viewer_available() -> bool:
+    """Whether a viewer window can open here (on Linux: an X11 or Wayland display is set)."""
+    if sys.platform.startswith("linux"):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
+
+
+def viewer_executable() -> str | None:
+    """The ``rerun`` viewer launcher next to this Python (a virtualenv need not be on PATH)."""
+    beside = Path(sys.executable).with_name("rerun")
+    return str(beside) if beside.exists() else shutil.which("rerun")
+
+
 def released_positions(model: mujoco.MjModel) -> np.ndarray:
     """World positions of the bodies at the ``released`` keyframe, m, shape (nbody, 3)."""
     d = mujoco.MjData(model)
@@ -191,7 +210,8 @@ class RerunRecorder:
     model : the compiled caliper model (with or without its visual meshes).
     exaggeration : factor on the parts' translations away from the released pose
         (1 = true scale), -.
-    spawn : stream to a newly spawned Rerun viewer (and to ``path`` too, if given).
+    spawn : stream to a newly spawned Rerun viewer (and to ``path`` too, if given);
+        without a display (see :func:`viewer_available`) only the file is written.
     pose_rate_hz : highest rate at which :meth:`maybe_log_frame` logs a frame, Hz.
     scalar_rate_hz : highest rate of :meth:`log_scalars`, Hz (``None``: every call).
     frame_flush : frames buffered before they are sent (a spawned viewer updates
@@ -234,8 +254,13 @@ class RerunRecorder:
         self.rec.set_log_time_enabled(False)  # only sim_time: smaller, reproducible timelines
         blueprint = self.blueprint()
         sinks: list = []
-        if spawn:
-            rr.spawn(connect=False)
+        self.spawned = bool(spawn and viewer_available())
+        if spawn and not self.spawned:
+            if self.path is None:
+                raise ValueError("RerunRecorder: spawn=True but no display for a viewer, and no path to save to")
+            warnings.warn("no display for the Rerun viewer: saving to the file only", stacklevel=2)
+        if self.spawned:
+            rr.spawn(connect=False, executable_path=viewer_executable(), recording=self.rec)
             sinks.append(rr.GrpcSink())
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -448,7 +473,12 @@ class RerunRecorder:
         self._send_frames()
         for name in list(self._buffers):
             self._send(name)
-        self.rec.flush()
+        try:
+            self.rec.flush(timeout_sec=10.0)
+        except RuntimeError as exc:  # the spawned viewer went away; the file sink is still written
+            if not self.spawned:
+                raise
+            warnings.warn(f"Rerun viewer: {exc}", stacklevel=2)
 
     def close(self) -> None:
         """Flush everything and close the sinks (the ``.rrd`` file is complete afterwards)."""

@@ -55,7 +55,7 @@ def check_recording(path: Path) -> Path:
 
 def viewer_command(path: Path) -> list[str]:
     """The command that opens a recording in the viewer shipped with rerun-sdk."""
-    return [sys.executable, "-m", "rerun", str(path)]
+    return [sys.executable, "-m", "rerun_cli", str(path)]
 
 
 def run_view(args: argparse.Namespace) -> int:
