@@ -26,6 +26,23 @@ Entity layout
     A text document stating the exaggeration and the force scale.
 ``signals/<name>``
     Scalars (``rr.Scalars``), logged from :meth:`RerunRecorder.log_scalars`.
+
+Use
+---
+::
+
+    with RerunRecorder(Path("run.rrd"), params, plant.model) as rec:
+        rec.log_static()
+        for each control step:
+            meas = plant.step(u)
+            rec.maybe_log_frame(plant.time_s, plant.data[0], plant.pad_friction_n[0])
+            rec.log_scalars(plant.time_s, {"clamp_force_n": ..., ...})
+
+The frame is posed from ``data.qpos`` (kinematics recomputed in a scratch
+``MjData``: after ``mj_step`` the caller's ``xpos`` still belongs to the state
+before the step). Frames and signals are buffered and sent as column chunks, so
+logging at every control step stays cheap; a 1 s run at 500 Hz poses and
+14 signals at 10 kHz is about 3.4 MB.
 """
 
 from __future__ import annotations
