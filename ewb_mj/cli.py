@@ -21,6 +21,8 @@ COMMAND_MODULES = (
     "ewb_mj.commands.statics_cmd",
     "ewb_mj.commands.build_cmd",
     "ewb_mj.commands.view_cmd",
+    "ewb_mj.commands.simulate_cmd",
+    "ewb_mj.commands.figures_cmd",
 )
 
 

@@ -185,7 +185,7 @@ def timeseries_csv(series: dict[str, np.ndarray], columns: tuple[str, ...]) -> s
     for name in columns:
         value = np.asarray(series[name])
         data.append(value.astype(int) if value.dtype == bool else value)
-    for row in zip(*data):
+    for row in zip(*data, strict=True):
         lines.append(",".join(str(int(v)) if isinstance(v, (np.integer, int)) else f"{v:.9g}" for v in row))
     return "\n".join(lines) + "\n"
 

@@ -80,6 +80,8 @@ def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int
 
 def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: dict) -> None:
     mu = scenario.mu_at(t_s)
+    if state["mu_resolution"] > 0:
+        mu = np.round(mu / state["mu_resolution"]) * state["mu_resolution"]
     if not np.array_equal(mu, state.get("mu")):
         plant.set_friction(mu)
         state["mu"] = mu
@@ -100,7 +102,7 @@ def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: di
 
 
 def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, duration_s: float | None = None,
-                    record_every: int = 1, on_sample: SampleHook | None = None,
+                    record_every: int = 1, mu_resolution: float = 1e-3, on_sample: SampleHook | None = None,
                     progress: Callable[[int, int], None] | None = None) -> dict[str, np.ndarray]:
     """Run a scenario in closed loop; return the recorded time series.
 
@@ -114,6 +116,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     scenario : the :class:`ewb_mj.scenarios.Scenario`.
     duration_s : override of the scenario's duration, s.
     record_every : record one row every this many control periods.
+    mu_resolution : a changing mu (``fade``) is applied in steps of this size
+        (the reduced plant discretises its model once per distinct mu); 0: exact.
     on_sample : hook called after every recorded step, ``on_sample(t_s, plant, row)``
         (e.g. a Rerun recorder logging ``plant.data[0]``).
     progress : called as ``progress(done_steps, total_steps)`` every 500 steps and at the end.
@@ -144,7 +148,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     if hasattr(controller, "set_trajectory_mode"):
         controller.set_trajectory_mode(scenario.trajectory_mode)
     plant.set_disc_speed(scenario.disc_speed_rad_s(0.0))
-    state: dict = {"faults_done": set(), "disc_target": scenario.disc_speed_rad_s(0.0)}
+    state: dict = {"faults_done": set(), "disc_target": scenario.disc_speed_rad_s(0.0),
+                   "mu_resolution": float(mu_resolution)}
     _apply_scenario(plant, scenario, 0.0, state)
     measurement = plant.measure()
 
@@ -152,35 +157,53 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     out["t_s"] = np.zeros(n_rows)
     out["diagnosis_flag"] = np.zeros((n_rows, b), dtype=bool)
     row_i = 0
+    # Fast path for the plant's own power bookkeeping (same formulas as BrakePlant).
+    own_power = (type(plant).battery_current_a is BrakePlant.battery_current_a
+                 and type(plant).motor_power_w is BrakePlant.motor_power_w)
+    supply_v, quiescent_a = plant.params.supply_voltage_v, plant.params.quiescent_current_a
+    varying = bool((len(scenario.mu.times_s) > 1 and scenario.batch_mu is None) or scenario.faults
+                   or (scenario.disc_mode == "bench" and len(scenario.disc_speed_rad_s.times_s) > 1))
+    demand_value = None
+    demand = np.zeros(b)
+    nan_current = np.full(b, np.nan)
     for k in range(n_steps):
         t = k * dt
-        state["last_measured_force_n"] = measurement.clamp_force_n
-        _apply_scenario(plant, scenario, t, state)
-        demand = np.full(b, scenario.demand_n(t))
+        if varying:
+            state["last_measured_force_n"] = measurement.clamp_force_n
+            _apply_scenario(plant, scenario, t, state)
+        value = scenario.demand_n(t)
+        if value != demand_value:
+            demand = np.full(b, value)
+            demand_value = value
         voltage = controller.update(t, demand, measurement)
         measurement = plant.step(voltage)
         if (k + 1) % record_every == 0 and row_i < n_rows:
             x = plant.true_state
+            u = plant.last_voltage_v
+            if own_power:
+                power = u * x[:, 4]
+                battery = power / supply_v + quiescent_a
+            else:
+                power, battery = plant.motor_power_w, plant.battery_current_a
             row = {
                 "demand_n": demand,
-                "trajectory_n": np.asarray(controller.trajectory_n, dtype=float),
+                "trajectory_n": controller.trajectory_n,
                 "clamp_force_n": plant.clamp_force_n,
                 "clamp_force_measured_n": measurement.clamp_force_n,
                 "motor_angle_rad": x[:, 2],
                 "motor_angle_measured_rad": measurement.motor_angle_rad,
                 "motor_speed_rad_s": x[:, 3],
                 "motor_current_a": x[:, 4],
-                "motor_current_demand_a": np.asarray(getattr(controller, "current_demand_a", np.full(b, np.nan)),
-                                                     dtype=float),
-                "motor_voltage_v": plant.last_voltage_v,
-                "motor_power_w": plant.motor_power_w,
-                "battery_current_a": plant.battery_current_a,
+                "motor_current_demand_a": getattr(controller, "current_demand_a", nan_current),
+                "motor_voltage_v": u,
+                "motor_power_w": power,
+                "battery_current_a": battery,
                 "wedge_position_m": x[:, 0],
                 "brake_torque_nm": plant.brake_torque_nm,
                 "mu": plant.friction_coefficient,
                 "disc_speed_rad_s": plant.disc_speed_rad_s,
                 "wheel_direction": measurement.wheel_direction,
-                "diagnosis_flag": np.asarray(controller.diagnosis_flag, dtype=bool),
+                "diagnosis_flag": controller.diagnosis_flag,
             }
             t_row = (k + 1) * dt
             out["t_s"][row_i] = t_row

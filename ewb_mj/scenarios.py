@@ -43,7 +43,7 @@ class Profile:
     def __post_init__(self) -> None:
         if len(self.times_s) != len(self.values) or not self.times_s:
             raise ValueError("profile: needs as many values as times, at least one")
-        if any(b < a for a, b in zip(self.times_s, self.times_s[1:])):
+        if any(b < a for a, b in zip(self.times_s, self.times_s[1:], strict=False)):
             raise ValueError("profile: times must be non-decreasing")
         if not all(math.isfinite(v) for v in (*self.times_s, *self.values)):
             raise ValueError("profile: times and values must be finite")
@@ -228,42 +228,42 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
         return s
 
     if name == "steps-1-5-1kN":
-        dur = duration_s or 1.4
-        demand = Profile((0.0, T_STEP_S, T_STEP_S, 0.45, 0.45, 0.9, 0.9), (0.0, 0.0, 1e3, 1e3, 5e3, 5e3, 1e3))
+        dur = duration_s or 0.9
+        demand = Profile((0.0, T_STEP_S, T_STEP_S, 0.3, 0.3, 0.6, 0.6), (0.0, 0.0, 1e3, 1e3, 5e3, 5e3, 1e3))
         return Scenario(name=name, description=f"1 kN, step to 5 kN and back to 1 kN at mu = {mu:g} (Fig. 18)",
                         duration_s=dur, demand_n=demand, mu=const_mu, disc_speed_rad_s=bench,
-                        trajectory_mode="comfort", step_time_s=0.45, step_from_n=1e3, step_to_n=5e3,
-                        hold_window_s=(0.45, 0.9), **common)
+                        trajectory_mode="comfort", step_time_s=0.3, step_from_n=1e3, step_to_n=5e3,
+                        hold_window_s=(0.3, 0.6), **common)
 
     if name == "ramp-15kN":
-        dur = duration_s or 2.3
-        demand = Profile((0.0, 0.1, 1.1, 2.1), (0.0, 0.0, 15e3, 0.0))
+        dur = duration_s or 2.15
+        demand = Profile((0.0, T_STEP_S, 1.05, 2.05), (0.0, 0.0, 15e3, 0.0))
         return Scenario(name=name, description=f"ramp to 15 kN in 1 s and back at mu = {mu:g} (Fig. 19)",
                         duration_s=dur, demand_n=demand, mu=const_mu, disc_speed_rad_s=bench,
-                        trajectory_mode="comfort", ramp_window_s=(0.1, 2.1), **common)
+                        trajectory_mode="comfort", ramp_window_s=(T_STEP_S, 2.05), **common)
 
     if name == "reversal":
         force = demand_n if demand_n is not None else 10e3
-        dur = duration_s or 1.2
+        dur = duration_s or 1.0
         w = sign * params.bench_disc_speed_rad_s
-        return Scenario(name=name, description=f"{force / 1e3:g} kN held while the wheel reverses at 0.5 s "
-                                               f"(mu = {mu:g})",
+        return Scenario(name=name, description=f"{force / 1e3:g} kN held while the wheel reverses (0.4 s to 0.5 s, "
+                                               f"mu = {mu:g})",
                         duration_s=dur, demand_n=_step(force), mu=const_mu,
-                        disc_speed_rad_s=Profile((0.0, 0.5, 0.6), (w, w, -w)), trajectory_mode="comfort",
-                        step_time_s=T_STEP_S, step_from_n=0.0, step_to_n=force, hold_window_s=(0.6, dur),
+                        disc_speed_rad_s=Profile((0.0, 0.4, 0.5), (w, w, -w)), trajectory_mode="comfort",
+                        step_time_s=T_STEP_S, step_from_n=0.0, step_to_n=force, hold_window_s=(0.5, dur),
                         **common)
 
     if name == "fade":
         force = demand_n if demand_n is not None else 20e3
-        dur = duration_s or 1.4
-        return Scenario(name=name, description=f"{force / 1e3:g} kN while mu fades from 0.4 to 0.15 (0.4 s to 1.0 s)",
-                        duration_s=dur, demand_n=_step(force), mu=Profile((0.0, 0.4, 1.0), (0.4, 0.4, 0.15)),
+        dur = duration_s or 1.0
+        return Scenario(name=name, description=f"{force / 1e3:g} kN while mu fades from 0.4 to 0.15 (0.3 s to 0.8 s)",
+                        duration_s=dur, demand_n=_step(force), mu=Profile((0.0, 0.3, 0.8), (0.4, 0.4, 0.15)),
                         disc_speed_rad_s=bench, trajectory_mode="comfort", step_time_s=T_STEP_S,
-                        step_from_n=0.0, step_to_n=force, hold_window_s=(1.0, dur), **common)
+                        step_from_n=0.0, step_to_n=force, hold_window_s=(0.8, dur), **common)
 
     if name == "stop":
         force = demand_n if demand_n is not None else 25e3
-        dur = duration_s or 1.6
+        dur = duration_s or 1.8
         w0 = sign * STOP_SPEED_KMH / 3.6 / params.wheel_radius_m
         return Scenario(name=name, description=f"stop of the rig inertia from {STOP_SPEED_KMH:g} km/h with "
                                                f"{force / 1e3:g} kN at mu = {mu:g}",
@@ -274,8 +274,8 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
 
     # stuck-sensor
     force = demand_n if demand_n is not None else 10e3
-    dur = duration_s or 0.7
-    t_fault = 0.4
+    dur = duration_s or 0.45
+    t_fault = 0.3
     demand = Profile((0.0, T_STEP_S, T_STEP_S, t_fault, t_fault), (0.0, 0.0, force, force, 1.5 * force))
     return Scenario(name=name, description=f"{force / 1e3:g} kN; at {t_fault:g} s the force sensor freezes and the "
                                            f"demand rises to {1.5 * force / 1e3:g} kN",

@@ -1,0 +1,516 @@
+"""The cascaded brake controller (Fox et al. 2006, Fig. 12): current, rate and force loops.
+
+Structure, from the inside out (each loop a parameter-set sample time, the inner
+ones decimated from the base period ``base_period_s``):
+
+* **speed observer** (base rate): a three-state Luenberger observer of motor
+  angle, speed and load torque driven by the measured current and corrected by
+  the encoder angle; it supplies the motor speed the WCU does not measure.
+* **current loop** (base rate, default 10 kHz): PI on the measured motor
+  current with the back-EMF fed forward, the output clipped to +-U_bat, and
+  anti-windup by conditional integration (the field-oriented torque control
+  of a brushless motor reduced to its torque-producing axis). The PI zero
+  cancels the winding's ``R/L`` pole, so the closed loop is first order with
+  ``current_bandwidth_rad_s``.
+* **rate loop** (default 5 kHz): PI on the estimated motor speed. Its integral
+  acts as a stiffness ``k_M K_i`` on the motor angle that exceeds the negative
+  stiffness of the self-energising wedge at mu = 1, so the brake is linearly
+  stable for every mu in [0, 1] and either direction (checked on the reduced
+  model by :func:`closed_loop_poles`). Current limiting by clipping the current
+  demand to +-``current_limit_a``; the integral stops while the demand or the
+  voltage is clipped.
+* **force loop** (default 1 kHz): the trajectory generator
+  (:class:`controllers.trajectory.TrajectoryGenerator`) shapes the demand; the
+  loop is a PID on the force error, gain-scheduled by the nominal static motor
+  travel per newton ``d theta / d F`` (so its crossover is
+  ``force_bandwidth_rad_s`` at every force, also with the nonlinear caliper),
+  with a filtered derivative, a rate feed-forward ``(d theta / d F) dF_traj/dt``
+  and a current feed-forward (the static holding current and the acceleration
+  torque) from :func:`ewb_mj.reduced.static_operating_point` at a *nominal*
+  mu (the controller never knows the true mu).
+
+Sign allocation: the controller works on ``phi = sigma theta``, the motor angle
+toward the active flank, with ``sigma`` the last non-zero measured wheel
+direction (+1 forward: positive motor angle, wedge at positive x_W; -1
+backward: negative motor angle, negative x_W; a change must persist for
+``direction_debounce_s``). A guard keeps ``phi`` from
+running below the released position, so the wedge is never driven onto the
+wrong flank; after a reversal the same guard first drives the wedge back
+through the released position onto the new flank.
+
+Diagnosis (from the trajectory generator) switches the force loop to a
+fallback: the motor angle of the nominal static model for the trajectory, so a
+stuck force sensor does not run the brake into the caliper's limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+from scipy.signal import cont2discrete, place_poles
+
+from ewb_mj.params import BrakeParameters
+from ewb_mj.plant import Measurement
+from ewb_mj.reduced import reduced_model, static_operating_point
+
+from .base import BrakeController
+from .trajectory import TrajectoryGenerator
+
+__all__ = [
+    "CascadedOptions",
+    "CascadedController",
+    "CurrentLoop",
+    "SpeedObserver",
+    "make_cascaded",
+    "closed_loop_poles",
+    "static_force_table",
+]
+
+
+@dataclass(frozen=True)
+class CascadedOptions:
+    """Tuning of the cascaded controller (SI units in the names)."""
+
+    current_period_s: float = 1e-4
+    rate_period_s: float = 2e-4
+    force_period_s: float = 1e-3
+    current_bandwidth_rad_s: float = 2500.0
+    rate_bandwidth_rad_s: float = 500.0
+    rate_integral_zero_rad_s: float = 100.0
+    force_bandwidth_rad_s: float = 80.0
+    force_integral_zero_rad_s: float = 0.0
+    force_derivative_time_s: float = 0.0
+    force_deadband_n: float = 50.0
+    force_deadband_relative: float = 0.005
+    force_derivative_filter_rad_s: float = 200.0
+    observer_bandwidth_rad_s: float = 1500.0
+    load_compensation: float = 1.0
+    current_limit_a: float = 80.0
+    max_motor_speed_rad_s: float = 380.0
+    release_guard_gain_per_s: float = 200.0
+    direction_debounce_s: float = 0.1
+    nominal_mu: float = 0.4
+    trajectory_mode: str = "comfort"
+    diagnosis_threshold_n: float = 1500.0
+    diagnosis_relative: float = 0.05
+    diagnosis_time_s: float = 0.015
+    frozen_time_s: float = 0.02
+    reversal_blanking_s: float = 0.15
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "trajectory_mode":
+                continue
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{f.name}: must be a finite number >= 0, got {value!r}")
+        for name in ("current_period_s", "rate_period_s", "force_period_s", "current_bandwidth_rad_s",
+                     "rate_bandwidth_rad_s", "force_bandwidth_rad_s", "observer_bandwidth_rad_s", "current_limit_a"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name}: must be > 0, got {getattr(self, name)!r}")
+
+
+def static_force_table(p: BrakeParameters, mu: float, direction: str,
+                       forces_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Static motor angle toward the flank (``phi >= 0``) and holding current (signed) against force.
+
+    Returns ``(phi_rad, current_a)`` on ``forces_n``; ``current_a`` is the current
+    in the motor's own sign (positive turns the motor toward positive angle).
+    """
+    sign = 1.0 if direction == "forward" else -1.0
+    ops = [static_operating_point(p, mu, direction, float(f)) for f in forces_n]
+    phi = np.array([sign * op["motor_angle_rad"] for op in ops])
+    current = np.array([op["motor_current_a"] for op in ops])
+    return phi, current
+
+
+def _interp_rows(x: np.ndarray, sign: np.ndarray, grid: np.ndarray, tables: dict[float, np.ndarray]) -> np.ndarray:
+    """Linear interpolation of every row of a per-direction table, shape (rows, B)."""
+    if np.all(sign >= 0) or np.all(sign < 0):
+        t = tables[1.0 if sign[0] >= 0 else -1.0]
+        return np.array([np.interp(x, grid, row) for row in t])
+    idx = np.minimum(np.searchsorted(grid, x, side="right"), len(grid) - 1)
+    idx = np.maximum(idx, 1)
+    lo = grid[idx - 1]
+    w = np.minimum(np.maximum((x - lo) / (grid[idx] - lo), 0.0), 1.0)
+    fwd = tables[1.0][:, idx - 1] * (1.0 - w) + tables[1.0][:, idx] * w
+    bwd = tables[-1.0][:, idx - 1] * (1.0 - w) + tables[-1.0][:, idx] * w
+    return np.where(sign >= 0, fwd, bwd)
+
+
+class SpeedObserver:
+    """Luenberger observer of motor angle, speed and load torque from encoder and current.
+
+    Model: ``J omega' = k_M i - D_M omega + tau_load`` with ``tau_load`` constant;
+    discretised with a zero-order hold at ``period_s``; "current" form (the
+    estimate at sample k uses the encoder reading of sample k).
+    """
+
+    def __init__(self, p: BrakeParameters, period_s: float, bandwidth_rad_s: float) -> None:
+        j, dm, k = p.motor_inertia_kg_m2, p.motor_damping_nm_s_per_rad, p.motor_torque_constant_nm_per_a
+        a_c = np.array([[0.0, 1.0, 0.0], [0.0, -dm / j, 1.0 / j], [0.0, 0.0, 0.0]])
+        b_c = np.array([[0.0], [k / j], [0.0]])
+        c = np.array([[1.0, 0.0, 0.0]])
+        ad, bd, _, _, _ = cont2discrete((a_c, b_c, c, np.zeros((1, 1))), period_s, method="zoh")
+        poles = np.exp(-bandwidth_rad_s * period_s * np.array([1.0, 1.15, 1.3]))
+        gain = place_poles(ad.T, (c @ ad).T, poles).gain_matrix.T  # (3, 1)
+        # Column layout (3, B): one column per simulation.
+        self._ad, self._bd, self._gain = ad.copy(), bd.copy(), gain.copy()
+        self.state = np.zeros((3, 0))
+        self._predicted = self.state
+
+    def reset(self, angle_rad: np.ndarray) -> None:
+        b = len(angle_rad)
+        self.state = np.zeros((3, b))
+        self.state[0] = angle_rad
+        self._predicted = self.state.copy()
+        self._pred_one = (float(angle_rad[0]), 0.0, 0.0) if b == 1 else None
+        self._ad_one = self._ad.tolist()
+        self._bd_one = self._bd[:, 0].tolist()
+        self._gain_one = self._gain[:, 0].tolist()
+
+    def update(self, angle_rad: np.ndarray, current_a: np.ndarray) -> None:
+        """Correct with the encoder angle of this sample, then predict the next with the current."""
+        if self.state.shape[1] == 1:  # one simulation: plain floats are ten times faster than numpy
+            self._update_one(float(angle_rad[0]), float(current_a[0]))
+            return
+        self.state = self._predicted + self._gain * (angle_rad - self._predicted[0])
+        self._predicted = self._ad @ self.state + self._bd * current_a
+
+    def _update_one(self, angle_rad: float, current_a: float) -> None:
+        p0, p1, p2 = self._pred_one
+        g0, g1, g2 = self._gain_one
+        e = angle_rad - p0
+        x0, x1, x2 = p0 + g0 * e, p1 + g1 * e, p2 + g2 * e
+        a, bd = self._ad_one, self._bd_one
+        self._pred_one = (a[0][0] * x0 + a[0][1] * x1 + a[0][2] * x2 + bd[0] * current_a,
+                          a[1][0] * x0 + a[1][1] * x1 + a[1][2] * x2 + bd[1] * current_a,
+                          a[2][0] * x0 + a[2][1] * x1 + a[2][2] * x2 + bd[2] * current_a)
+        self.state = np.array([[x0], [x1], [x2]])
+
+    @property
+    def speed_rad_s(self) -> np.ndarray:
+        """Estimated motor speed, rad/s."""
+        return self.state[1]
+
+    @property
+    def angle_rad(self) -> np.ndarray:
+        """Estimated motor angle, rad."""
+        return self.state[0]
+
+    @property
+    def load_torque_nm(self) -> np.ndarray:
+        """Estimated load torque on the rotor (wedge through the screw, losses), N m."""
+        return self.state[2]
+
+
+class CurrentLoop:
+    """PI current control with back-EMF feed-forward, +-U_bat limit and anti-windup.
+
+    ``kp = L_M w_c``, ``ki = R_M w_c``: the PI zero cancels the winding pole.
+    The inner loop of the cascade, also usable by other controllers (hybrid).
+    """
+
+    def __init__(self, p: BrakeParameters, period_s: float, bandwidth_rad_s: float) -> None:
+        self.period_s = float(period_s)
+        self.kp_v_per_a = p.motor_inductance_h * bandwidth_rad_s
+        self.ki_v_per_a_s = p.motor_resistance_ohm * bandwidth_rad_s
+        self._ki_dt = self.ki_v_per_a_s * self.period_s
+        self.back_emf_v_s_per_rad = p.motor_torque_constant_nm_per_a
+        self.voltage_limit_v = p.supply_voltage_v
+        self.integral_v = np.zeros(0)
+        self.saturated = np.zeros(0, dtype=bool)
+
+    def reset(self, batch_size: int) -> None:
+        self.integral_v = np.zeros(batch_size)
+        self.saturated = np.zeros(batch_size, dtype=bool)
+
+    def update(self, current_demand_a: np.ndarray, current_a: np.ndarray, speed_rad_s: np.ndarray) -> np.ndarray:
+        """One sample: return the motor voltage, V (clipped to +-U_bat)."""
+        if len(self.integral_v) == 1:  # one simulation: plain floats
+            return self._update_one(float(current_demand_a[0]), float(current_a[0]), float(speed_rad_s[0]))
+        error = current_demand_a - current_a
+        unclipped = self.kp_v_per_a * error + self.integral_v + self.back_emf_v_s_per_rad * speed_rad_s
+        limit = self.voltage_limit_v
+        voltage = np.minimum(np.maximum(unclipped, -limit), limit)
+        self.saturated = voltage != unclipped
+        # Conditional integration: no integration that would drive further into the limit.
+        integrate = ~(self.saturated & (error * unclipped > 0.0))
+        self.integral_v = np.minimum(np.maximum(self.integral_v + self._ki_dt * error * integrate, -2.0 * limit),
+                                     2.0 * limit)
+        return voltage
+
+    def _update_one(self, demand_a: float, current_a: float, speed_rad_s: float) -> np.ndarray:
+        error = demand_a - current_a
+        integral = float(self.integral_v[0])
+        unclipped = self.kp_v_per_a * error + integral + self.back_emf_v_s_per_rad * speed_rad_s
+        limit = self.voltage_limit_v
+        voltage = min(max(unclipped, -limit), limit)
+        saturated = voltage != unclipped
+        if not (saturated and error * unclipped > 0.0):
+            integral = min(max(integral + self._ki_dt * error, -2.0 * limit), 2.0 * limit)
+        self.integral_v = np.array([integral])
+        self.saturated = np.array([saturated])
+        return np.array([voltage])
+
+
+class CascadedController(BrakeController):
+    """Cascaded force / rate / current control with trajectory generator and diagnosis.
+
+    Parameters
+    ----------
+    params : parameter set the controller is designed from (its nominal values,
+        never the plant's true mu).
+    base_period_s : period of :meth:`update`, s (the plant's control period).
+    options : :class:`CascadedOptions`.
+    """
+
+    name = "cascaded"
+
+    def __init__(self, params: BrakeParameters, base_period_s: float = 1e-4,
+                 options: CascadedOptions | None = None) -> None:
+        super().__init__(base_period_s)
+        o = options or CascadedOptions()
+        self.options = o
+        self.params = params
+        self._n_current = self._ratio(o.current_period_s, "current_period_s")
+        self._n_rate = self._ratio(o.rate_period_s, "rate_period_s")
+        self._n_force = self._ratio(o.force_period_s, "force_period_s")
+        if self._n_rate % self._n_current or self._n_force % self._n_rate:
+            raise ValueError("loop periods: force_period_s must be a multiple of rate_period_s, and rate of current")
+        p = params
+        k, j = p.motor_torque_constant_nm_per_a, p.motor_inertia_kg_m2
+        self.rate_kp_a_s_per_rad = o.rate_bandwidth_rad_s * j / k
+        self.rate_ki_a_per_rad = self.rate_kp_a_s_per_rad * o.rate_integral_zero_rad_s
+        self._j_over_k = j / k
+        self._derivative_alpha = 1.0 - math.exp(-o.force_derivative_filter_rad_s * o.force_period_s)
+        self.current_loop = CurrentLoop(p, o.current_period_s, o.current_bandwidth_rad_s)
+        self.observer = SpeedObserver(p, base_period_s, o.observer_bandwidth_rad_s)
+        self.trajectory = TrajectoryGenerator(
+            p, o.trajectory_mode, o.force_period_s, diagnosis_threshold_n=o.diagnosis_threshold_n,
+            diagnosis_relative=o.diagnosis_relative, diagnosis_time_s=o.diagnosis_time_s,
+            frozen_time_s=o.frozen_time_s, reversal_blanking_s=o.reversal_blanking_s,
+            current_limit_a=o.current_limit_a)
+        # Feed-forward tables at the nominal mu, per direction: phi(F), dphi/dF, i(F).
+        self._grid_n = np.linspace(0.0, p.force_sensor_range_n, 181)
+        self._tables = {}
+        for direction, sign in (("forward", 1.0), ("backward", -1.0)):
+            phi, current = static_force_table(p, o.nominal_mu, direction, self._grid_n)
+            self._tables[sign] = np.array([phi, np.gradient(phi, self._grid_n), current])
+        self.reset(1)
+
+    def _ratio(self, period_s: float, name: str) -> int:
+        n = period_s / self.base_period_s
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+            raise ValueError(f"{name}: must be a whole multiple of the base period {self.base_period_s} s, "
+                             f"got {period_s}")
+        return int(round(n))
+
+    def set_trajectory_mode(self, mode: str) -> None:
+        """Switch the trajectory generator between ``"comfort"`` and ``"abs"``."""
+        self.trajectory.set_mode(mode)
+
+    # --- state ----------------------------------------------------------------------------
+    def reset(self, batch_size: int) -> None:
+        super().reset(batch_size)
+        b = self.batch_size
+        self._k = 0
+        self._initialised = False
+        self.current_loop.reset(b)
+        self.trajectory.reset(b)
+        self.observer.reset(np.zeros(b))
+        #: Allocated braking direction (+1 forward, -1 backward).
+        self.direction_sign = np.ones(b)
+        #: Motor speed demand of the force loop, rad/s.
+        self.rate_demand_rad_s = np.zeros(b)
+        #: Motor current demand of the rate loop, A (after limiting).
+        self.current_demand_a = np.zeros(b)
+        self._current_ff_a = np.zeros(b)
+        self._accel_ff_a = np.zeros(b)
+        self._rate_integral_a = np.zeros(b)
+        self._force_integral_rad_s = np.zeros(b)
+        self._force_filtered_n = np.zeros(b)
+        self._derivative_state_n = np.zeros(b)
+        self._rate_limited = np.zeros(b, dtype=bool)
+        self._opposite_s = np.zeros(b)
+        self._force_sum_n = np.zeros(b)
+        self._force_count = 0
+        self._voltage = np.zeros(b)
+
+    # --- loops ----------------------------------------------------------------------------
+    def _lookup(self, force_n: np.ndarray, sign: np.ndarray) -> np.ndarray:
+        """Nominal static tables at a force: rows ``(phi, dphi/dF, holding current)``, shape (3, B)."""
+        return _interp_rows(force_n, sign, self._grid_n, self._tables)
+
+    def _allocate_direction(self, wheel_direction: np.ndarray) -> np.ndarray:
+        """Sign allocation: the wheel's direction of rotation, debounced (``direction_debounce_s``)."""
+        measured = np.sign(np.asarray(wheel_direction, dtype=float))
+        dt = self.options.force_period_s
+        # Evidence for the other direction: up while the wheel turns the other way, down
+        # while it turns this way, held at standstill. A disc that creeps to and fro at
+        # standstill (the pads drag it as the wedge moves) never builds it up.
+        step = np.where(measured == -self.direction_sign, dt, np.where(measured == self.direction_sign, -dt, 0.0))
+        self._opposite_s = np.maximum(self._opposite_s + step, 0.0)
+        flip = self._opposite_s >= self.options.direction_debounce_s - 1e-12
+        if np.any(flip):
+            self.direction_sign = np.where(flip, -self.direction_sign, self.direction_sign)
+            self._opposite_s = np.where(flip, 0.0, self._opposite_s)
+            self._force_integral_rad_s = np.where(flip, 0.0, self._force_integral_rad_s)
+        return self.direction_sign
+
+    def _force_loop(self, t_s: float, demand_n: np.ndarray, force_n: np.ndarray, wheel_direction: np.ndarray) -> None:
+        o = self.options
+        dt = o.force_period_s
+        sigma = self._allocate_direction(wheel_direction)
+        tg = self.trajectory
+        # The feedback compares the measured force with the trajectory *now*; the
+        # TG's step toward the next sample enters only as the rate feed-forward.
+        traj = tg.trajectory_n.copy()
+        tg.diagnose(t_s, force_n)
+        tg.update(t_s, demand_n, sigma)
+        self.trajectory_n = traj.copy()
+        self.diagnosis_flag = tg.diagnosis_flag.copy()
+        self.diagnosis_time_s = tg.diagnosis_time_s.copy()
+        rate = tg.trajectory_rate_n_s
+        accel = tg.trajectory_acceleration_n_s2
+        phi_static, dphi_dforce, current_static = self._lookup(traj, sigma)
+        phi = sigma * self.observer.angle_rad
+        force = force_n
+        # Filtered derivative of the measured force (D part).
+        wf = o.force_derivative_filter_rad_s
+        force_rate = wf * (force - self._derivative_state_n)
+        self._derivative_state_n += self._derivative_alpha * (force - self._derivative_state_n)
+        error = traj - force
+        # Dead band while the trajectory rests: the wedge's friction hysteresis (e.g. at
+        # standstill, where the pads stick to the disc) must not make the integrators hunt.
+        band = o.force_deadband_n + o.force_deadband_relative * traj
+        at_rest = rate == 0.0
+        error = np.where(at_rest, np.sign(error) * np.maximum(np.abs(error) - band, 0.0), error)
+        # Gain scheduling in motor-angle units: the crossover is force_bandwidth at every force.
+        gain = o.force_bandwidth_rad_s * dphi_dforce
+        p_part = gain * error
+        d_part = (o.force_bandwidth_rad_s * o.force_derivative_time_s) * dphi_dforce * (rate - force_rate)
+        closed = p_part + d_part + self._force_integral_rad_s
+        if np.any(self.diagnosis_flag):
+            # Fallback with a faulty force sensor: the motor angle of the nominal static model.
+            closed = np.where(self.diagnosis_flag, o.force_bandwidth_rad_s * (phi_static - phi), closed)
+        phi_rate = dphi_dforce * rate + closed
+        # Release guard: never below the released position (phi = 0), and back to it after a reversal.
+        guard = o.release_guard_gain_per_s * (0.0 - phi)
+        guarded = phi_rate < guard
+        phi_rate = np.maximum(phi_rate, guard)
+        w_max = o.max_motor_speed_rad_s
+        limited = (phi_rate > w_max) | (phi_rate < -w_max)
+        phi_rate = np.minimum(np.maximum(phi_rate, -w_max), w_max)
+        # Integral: frozen while guarded, speed- or current-limited, after a fault; zero when released.
+        released = (traj <= 0.0) & (demand_n <= 0.0)
+        moving = rate != 0.0
+        integrate = ~(guarded | limited | self._rate_limited | self.diagnosis_flag | released | moving)
+        self._force_integral_rad_s = (self._force_integral_rad_s
+                                      + (o.force_integral_zero_rad_s * dt) * p_part * integrate) * ~released
+        self.rate_demand_rad_s = sigma * phi_rate
+        # Current feed-forward: holding current at the nominal mu plus the acceleration torque.
+        self._current_ff_a = current_static
+        self._accel_ff_a = sigma * self._j_over_k * dphi_dforce * accel
+
+    def _rate_loop(self) -> None:
+        o = self.options
+        error = self.rate_demand_rad_s - self.observer.speed_rad_s
+        c = o.load_compensation
+        # Disturbance feed-forward: the observer's load torque (wedge, screw) cancelled at the motor.
+        load_ff = (-c / self.params.motor_torque_constant_nm_per_a) * self.observer.load_torque_nm
+        unclipped = (self.rate_kp_a_s_per_rad * error + self._rate_integral_a + (1.0 - c) * self._current_ff_a
+                     + self._accel_ff_a + load_ff)
+        limit = o.current_limit_a
+        demand = np.minimum(np.maximum(unclipped, -limit), limit)
+        self._rate_limited = (demand != unclipped) | self.current_loop.saturated
+        # Conditional integration under current or voltage limiting.
+        integrate = ~(self._rate_limited & (error * unclipped > 0.0))
+        self._rate_integral_a = np.minimum(np.maximum(
+            self._rate_integral_a + (self.rate_ki_a_per_rad * o.rate_period_s) * error * integrate, -limit), limit)
+        self.current_demand_a = demand
+
+    def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:
+        m = measurement
+        if not self._initialised:
+            self.observer.reset(np.asarray(m.motor_angle_rad, dtype=float))
+            self._derivative_state_n = np.asarray(m.clamp_force_n, dtype=float).copy()
+            direction = np.sign(np.asarray(m.wheel_direction, dtype=float))
+            self.direction_sign = np.where(direction < 0, -1.0, 1.0)
+            self._initialised = True
+        self.observer.update(m.motor_angle_rad, m.motor_current_a)
+        # Decimation filter of the force reading: the mean over one force-loop period.
+        self._force_sum_n = self._force_sum_n + m.clamp_force_n
+        self._force_count += 1
+        k = self._k
+        if k % self._n_force == 0:
+            demand = np.broadcast_to(np.asarray(demand_n, dtype=float), (self.batch_size,))
+            force = self._force_sum_n / self._force_count
+            self._force_sum_n = np.zeros(self.batch_size)
+            self._force_count = 0
+            self._force_loop(t_s, demand, force, m.wheel_direction)
+        if k % self._n_rate == 0:
+            self._rate_loop()
+        if k % self._n_current == 0:
+            self._voltage = self.current_loop.update(self.current_demand_a, m.motor_current_a,
+                                                     self.observer.speed_rad_s)
+        self._k = k + 1
+        return self._voltage
+
+    @property
+    def motor_speed_estimate_rad_s(self) -> np.ndarray:
+        """The observer's motor speed, rad/s."""
+        return self.observer.speed_rad_s.copy()
+
+
+def make_cascaded(params: BrakeParameters, base_period_s: float = 1e-4, **options) -> CascadedController:
+    """Registry factory: ``make_controller("cascaded", params, **options)``.
+
+    ``options`` are fields of :class:`CascadedOptions` (unknown names raise ValueError).
+    """
+    known = {f.name for f in fields(CascadedOptions)}
+    unknown = set(options) - known
+    if unknown:
+        raise ValueError(f"cascaded: unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}")
+    return CascadedController(params, base_period_s, replace(CascadedOptions(), **options))
+
+
+def closed_loop_poles(params: BrakeParameters, mu: float, direction: str = "forward",
+                      clamp_force_n: float = 10e3, options: CascadedOptions | None = None) -> np.ndarray:
+    """Continuous-time poles of the cascade around the reduced model, rad/s.
+
+    A linear check of the rate loop's design: current PI, rate PI and the force
+    loop's proportional part around :func:`ewb_mj.reduced.reduced_model` at the
+    given mu (true speed instead of the observer; sampling neglected). Sorted by
+    real part, largest first.
+    """
+    o = options or CascadedOptions()
+    p = params
+    k, j = p.motor_torque_constant_nm_per_a, p.motor_inertia_kg_m2
+    sign = 1.0 if direction == "forward" else -1.0
+    model = reduced_model(p, mu, direction, clamp_force_n)
+    phi, _ = static_force_table(p, o.nominal_mu, direction, np.array([0.98, 1.02]) * clamp_force_n)
+    dphi_dforce = (phi[1] - phi[0]) / (0.04 * clamp_force_n)
+    kpi, kii = p.motor_inductance_h * o.current_bandwidth_rad_s, p.motor_resistance_ohm * o.current_bandwidth_rad_s
+    kpw = o.rate_bandwidth_rad_s * j / k
+    kiw = kpw * o.rate_integral_zero_rad_s
+    n = 5
+    a = np.zeros((n + 2, n + 2))
+    a[:n, :n] = model.A
+    rate_demand = -sign * o.force_bandwidth_rad_s * dphi_dforce * np.r_[model.C[0], 0.0, 0.0]
+    rate_error = rate_demand.copy()
+    rate_error[3] -= 1.0
+    current_demand = kpw * rate_error
+    current_demand[n + 1] += 1.0
+    current_error = current_demand.copy()
+    current_error[4] -= 1.0
+    voltage = kpi * current_error
+    voltage[n] += 1.0
+    voltage[3] += k
+    a[:n] += np.outer(model.B[:, 0], voltage)
+    a[n] = kii * current_error
+    a[n + 1] = kiw * rate_error
+    lam = np.linalg.eigvals(a)
+    return lam[np.argsort(-lam.real)]

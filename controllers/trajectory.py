@@ -1,0 +1,253 @@
+"""The trajectory generator (TG) and its diagnosis.
+
+The TG shapes the raw clamp-force demand so that only trajectories the actuator
+can follow reach the control loop (Fox et al. 2006, Fig. 13), and compares its
+output with the measured clamp force for diagnosis.
+
+Limits from the actuator's capability
+-------------------------------------
+The rate limit comes from the motor's speed: the no-load speed ``U_bat / k_M``
+less the resistive drop of a design acceleration current, times a mode
+fraction, divided by the motor travel per newton ``d theta / d F_N`` of the
+static model (:func:`ewb_mj.reduced.static_operating_point`). The travel per
+newton depends on the force (the nonlinear caliper is soft at low force), on
+the direction (the backward rod) and, a little, on mu (the axial deflection);
+the TG takes the largest travel per newton over mu in [0, 1] at each force, so
+its rate limit holds whatever the friction is. The acceleration limit comes the
+same way from the motor's torque: a mode fraction of ``k_M I_max / J_M``.
+
+The force cap is the largest force holdable for *some* mu in [0, 1] (by
+default; ``force_cap_n`` overrides it): near mu = tan(alpha) that is the
+caliper's range: the controller does not know mu, and the
+worst case over mu (about 25 kN forward at mu = 1) would forbid the paper's own
+40 kN experiment at mu = 0.4. A demand beyond what the present mu allows is
+therefore passed on and shows up in the diagnosis as a force that does not
+follow.
+
+Diagnosis
+---------
+Two checks, each latching ``diagnosis_flag`` with the time it first rose:
+
+* *tracking*: ``|F_traj - F_meas| > threshold + relative * F_traj`` for longer
+  than ``diagnosis_time_s`` (the paper's plausibility check);
+* *frozen signal*: the 10-bit reading of a healthy sensor jumps between codes
+  with the noise of about one code; a reading that keeps exactly the same code
+  for ``frozen_time_s`` (at least 20 samples) while the force is inside the sensor's range
+  (not clipped at 0 or at full scale) is a stuck sensor.
+
+A change of the wheel's direction moves the wedge to the other flank through
+the released position, so the TG restarts from zero and the tracking check is
+blanked for ``reversal_blanking_s``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ewb_mj.params import BrakeParameters
+from ewb_mj.reduced import max_holdable_force_n, static_operating_point
+
+__all__ = ["TrajectoryGenerator", "TG_MODES", "motor_travel_table"]
+
+#: Mode -> (fraction of the usable motor speed, fraction of the motor's peak acceleration).
+TG_MODES: dict[str, tuple[float, float]] = {
+    "comfort": (0.25, 0.02),
+    "abs": (0.5, 0.04),
+}
+
+_MU_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+def motor_travel_table(p: BrakeParameters, direction: str, forces_n: np.ndarray,
+                       mu_values: tuple[float, ...] = _MU_GRID) -> np.ndarray:
+    """Static motor angle against clamp force, rad, shape ``(len(mu_values), len(forces_n))``.
+
+    Signed as the static model gives it (negative backward).
+    """
+    return np.array([[static_operating_point(p, mu, direction, float(f))["motor_angle_rad"] for f in forces_n]
+                     for mu in mu_values])
+
+
+class TrajectoryGenerator:
+    """Rate- and acceleration-limited clamp-force trajectory with diagnosis, vectorised over a batch.
+
+    Parameters
+    ----------
+    params : parameter set (the actuator's capability is derived from it).
+    mode : ``"comfort"`` (slow) or ``"abs"`` (ABS / emergency, fast).
+    sample_time_s : period of :meth:`update`, s.
+    diagnosis_threshold_n : absolute part of the tracking tolerance, N.
+    diagnosis_relative : part of the tracking tolerance proportional to the trajectory, -.
+    diagnosis_time_s : how long the tolerance must be exceeded before the flag rises, s.
+    frozen_time_s : how long an identical force reading counts as a stuck
+        sensor, s (at least 20 samples; 0 disables the check). A healthy reading
+        keeps one code for two samples with a probability of about 0.25.
+    reversal_blanking_s : tracking check blanked after a change of wheel direction, s.
+    current_limit_a : motor current the acceleration limit is derived from, A.
+    force_cap_n : largest force passed on, N (default: the largest holdable
+        force over mu in [0, 1] for the direction, i.e. the caliper's range).
+    """
+
+    def __init__(self, params: BrakeParameters, mode: str = "comfort", sample_time_s: float = 1e-4,
+                 diagnosis_threshold_n: float = 1500.0, diagnosis_relative: float = 0.05,
+                 diagnosis_time_s: float = 0.015, frozen_time_s: float = 0.02, reversal_blanking_s: float = 0.15,
+                 current_limit_a: float = 80.0, force_cap_n: float | None = None) -> None:
+        if mode not in TG_MODES:
+            raise ValueError(f"trajectory mode: must be one of {', '.join(TG_MODES)}, got {mode!r}")
+        if not (math.isfinite(sample_time_s) and sample_time_s > 0):
+            raise ValueError(f"sample_time_s: must be > 0, got {sample_time_s}")
+        for name, value in (("diagnosis_threshold_n", diagnosis_threshold_n), ("diagnosis_time_s", diagnosis_time_s),
+                            ("diagnosis_relative", diagnosis_relative), ("reversal_blanking_s", reversal_blanking_s)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: must be >= 0, got {value}")
+        self.params = params
+        self.sample_time_s = float(sample_time_s)
+        self.diagnosis_threshold_n = float(diagnosis_threshold_n)
+        self.diagnosis_relative = float(diagnosis_relative)
+        #: How long the tolerance must be exceeded before the flag rises, s.
+        self.diagnosis_persistence_s = float(diagnosis_time_s)
+        self.frozen_time_s = float(frozen_time_s)
+        self.frozen_samples = 0 if frozen_time_s <= 0 else max(20, int(round(frozen_time_s / sample_time_s)))
+        self.reversal_blanking_s = float(reversal_blanking_s)
+        self.current_limit_a = float(current_limit_a)
+        p = params
+        # Force grid of the capability tables, N.
+        self._grid_n = np.linspace(0.0, p.force_sensor_range_n, 91)
+        travel_per_n = {}
+        for direction, sign in (("forward", 1.0), ("backward", -1.0)):
+            theta = sign * motor_travel_table(p, direction, self._grid_n)
+            slope = np.gradient(theta, self._grid_n, axis=1)
+            travel_per_n[sign] = slope.max(axis=0)  # worst case over mu: most travel per newton
+        self._travel_per_n = travel_per_n
+        # Holdable for some mu in [0, 1]: at mu = tan(alpha) any force is, so the cap is
+        # the caliper's range (max_holdable_force_n caps there).
+        cap = float(force_cap_n) if force_cap_n is not None else max_holdable_force_n(p, math.tan(p.wedge_angle_rad),
+                                                                                      "forward")
+        if not (math.isfinite(cap) and cap > 0):
+            raise ValueError(f"force_cap_n: must be > 0, got {cap}")
+        self.force_cap_n = cap
+        k, r, j = p.motor_torque_constant_nm_per_a, p.motor_resistance_ohm, p.motor_inertia_kg_m2
+        #: Peak motor acceleration at the current limit, rad/s^2.
+        self.peak_motor_acceleration_rad_s2 = k * self.current_limit_a / j
+        #: Usable motor speed: the no-load speed less the resistive drop of a quarter
+        #: of the current limit, rad/s.
+        self.usable_motor_speed_rad_s = (p.supply_voltage_v - r * 0.25 * self.current_limit_a) / k
+        self.mode = mode
+        self.set_mode(mode)
+        self.reset(1)
+
+    # --- configuration ------------------------------------------------------------------
+    def set_mode(self, mode: str) -> None:
+        """Switch between ``"comfort"`` and ``"abs"``."""
+        if mode not in TG_MODES:
+            raise ValueError(f"trajectory mode: must be one of {', '.join(TG_MODES)}, got {mode!r}")
+        self.mode = mode
+        self._speed_fraction, self._accel_fraction = TG_MODES[mode]
+
+    def _travel(self, force_n: np.ndarray, sign: np.ndarray) -> np.ndarray:
+        force_n = np.asarray(force_n, dtype=float)
+        sign = np.asarray(sign, dtype=float)
+        if np.all(sign >= 0):
+            return np.interp(force_n, self._grid_n, self._travel_per_n[1.0])
+        if np.all(sign < 0):
+            return np.interp(force_n, self._grid_n, self._travel_per_n[-1.0])
+        return np.where(sign >= 0, np.interp(force_n, self._grid_n, self._travel_per_n[1.0]),
+                        np.interp(force_n, self._grid_n, self._travel_per_n[-1.0]))
+
+    def max_force_rate_n_s(self, force_n: np.ndarray, sign: np.ndarray) -> np.ndarray:
+        """Force-rate limit at a force, N/s (from the motor speed and the travel per newton)."""
+        return self._speed_fraction * self.usable_motor_speed_rad_s / self._travel(force_n, sign)
+
+    def max_force_acceleration_n_s2(self, force_n: np.ndarray, sign: np.ndarray) -> np.ndarray:
+        """Force-acceleration limit at a force, N/s^2."""
+        return self._accel_fraction * self.peak_motor_acceleration_rad_s2 / self._travel(force_n, sign)
+
+    # --- state ----------------------------------------------------------------------------
+    def reset(self, batch_size: int) -> None:
+        """Start from the released brake."""
+        b = int(batch_size)
+        self.batch_size = b
+        #: Shaped force, N.
+        self.trajectory_n = np.zeros(b)
+        #: Its rate, N/s.
+        self.trajectory_rate_n_s = np.zeros(b)
+        #: Its acceleration, N/s^2 (of the last sample).
+        self.trajectory_acceleration_n_s2 = np.zeros(b)
+        self.diagnosis_flag = np.zeros(b, dtype=bool)
+        #: Time the flag first rose, s (NaN: never).
+        self.diagnosis_time_s = np.full(b, np.nan)
+        #: Which check raised the flag: "" | "tracking" | "frozen".
+        self.diagnosis_cause = [""] * b
+        self._exceeded_s = np.zeros(b)
+        self._frozen_count = np.zeros(b, dtype=int)
+        self._last_reading = np.full(b, np.nan)
+        self._sign = np.ones(b)
+        self._blank_until_s = np.full(b, -np.inf)
+
+    # --- per sample -----------------------------------------------------------------------
+    def update(self, t_s: float, demand_n: np.ndarray, direction_sign: np.ndarray) -> np.ndarray:
+        """Advance the trajectory by one sample toward the demand; return it, N.
+
+        Parameters
+        ----------
+        t_s : time, s.
+        demand_n : raw force demand, N, shape (B,).
+        direction_sign : allocated braking direction (+1 forward, -1 backward), shape (B,).
+        """
+        dt = self.sample_time_s
+        sign = np.where(np.asarray(direction_sign) < 0, -1.0, 1.0)
+        flipped = sign != self._sign
+        if np.any(flipped):
+            # The wedge passes through the released position: start again from zero.
+            self.trajectory_n = np.where(flipped, 0.0, self.trajectory_n)
+            self.trajectory_rate_n_s = np.where(flipped, 0.0, self.trajectory_rate_n_s)
+            self._blank_until_s = np.where(flipped, t_s + self.reversal_blanking_s, self._blank_until_s)
+            self._exceeded_s = np.where(flipped, 0.0, self._exceeded_s)
+            self._sign = sign
+        target = np.minimum(np.maximum(np.asarray(demand_n, dtype=float), 0.0), self.force_cap_n)
+        y, v = self.trajectory_n, self.trajectory_rate_n_s
+        travel = self._travel(y, sign)
+        v_max = self._speed_fraction * self.usable_motor_speed_rad_s / travel
+        a_max = self._accel_fraction * self.peak_motor_acceleration_rad_s2 / travel
+        error = target - y
+        # Speed that still allows stopping at the target with the acceleration limit.
+        v_des = np.sign(error) * np.minimum(np.minimum(v_max, np.sqrt(2.0 * a_max * np.abs(error))),
+                                            np.abs(error) / dt)
+        dv_max = a_max * dt
+        v_new = v + np.minimum(np.maximum(v_des - v, -dv_max), dv_max)
+        y_new = y + v_new * dt
+        # Do not overshoot the target.
+        crossed = np.sign(target - y_new) * np.sign(error) < 0
+        y_new = np.where(crossed, target, y_new)
+        v_new = np.where(crossed, 0.0, v_new)
+        self.trajectory_acceleration_n_s2 = (v_new - v) / dt
+        self.trajectory_n = np.maximum(y_new, 0.0)
+        self.trajectory_rate_n_s = v_new
+        return self.trajectory_n
+
+    def diagnose(self, t_s: float, measured_force_n: np.ndarray) -> np.ndarray:
+        """Compare the trajectory with the measured force; return the (latched) flag."""
+        dt = self.sample_time_s
+        meas = np.asarray(measured_force_n, dtype=float)
+        tolerance = self.diagnosis_threshold_n + self.diagnosis_relative * self.trajectory_n
+        active = t_s >= self._blank_until_s
+        exceeded = active & (np.abs(self.trajectory_n - meas) > tolerance)
+        self._exceeded_s = np.where(exceeded, self._exceeded_s + dt, 0.0)
+        tracking = self._exceeded_s >= self.diagnosis_persistence_s - 0.5 * dt
+        frozen = np.zeros(self.batch_size, dtype=bool)
+        if self.frozen_samples > 0:
+            lsb = self.params.force_sensor_range_n / (2**self.params.force_sensor_bits - 1)
+            inside = (meas > 2.0 * lsb) & (meas < self.params.force_sensor_range_n - 2.0 * lsb)
+            same = inside & (meas == self._last_reading)
+            self._frozen_count = np.where(same, self._frozen_count + 1, 0)
+            frozen = self._frozen_count >= self.frozen_samples
+        self._last_reading = meas.copy()
+        new = (tracking | frozen) & ~self.diagnosis_flag
+        if np.any(new):
+            for b in np.flatnonzero(new):
+                self.diagnosis_cause[b] = "tracking" if tracking[b] else "frozen"
+            self.diagnosis_time_s = np.where(new, t_s, self.diagnosis_time_s)
+            self.diagnosis_flag = self.diagnosis_flag | new
+        return self.diagnosis_flag

@@ -1,0 +1,112 @@
+"""``ewb-mj simulate`` and ``ewb-mj figures``: outputs, atomic writes, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ewb_mj.cli import main
+from ewb_mj.metrics import read_timeseries_csv
+from ewb_mj.runner import COLUMNS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "ewb_mj.cli", *args], capture_output=True, text=True, env=env,
+                          cwd=ROOT, timeout=120)
+
+
+def _main(argv: list[str], capsys) -> tuple[int, str]:
+    """Run the CLI in this process: (exit code, stderr)."""
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        rc = int(exc.code)
+    return rc, capsys.readouterr().err
+
+
+def test_simulate_writes_timeseries_and_summary(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["simulate", "--scenario", "step", "--controller", "cascaded", "--plant", "linear", "--mu", "0.4",
+               "--direction", "forward", "--out", str(out), "--demand", "8000", "--duration", "0.25", "--seed", "3",
+               "--no-progress"])
+    assert rc == 0
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.csv"]
+    series = read_timeseries_csv(out / "timeseries.csv")
+    assert list(series) == list(COLUMNS)
+    assert len(series["t_s"]) == 2500
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("rise_time_s", "overshoot_pct", "steady_state_error_pct", "peak_battery_current_a", "hold_power_w",
+                "diagnosis_raised"):
+        assert key in summary
+    assert summary["scenario"]["name"] == "step" and summary["seed"] == 3
+    assert summary["scenario"]["step_to_n"] == 8000
+    assert abs(series["clamp_force_n"][-1] - 8000) < 300
+    assert "step: cascaded on the linear plant" in capsys.readouterr().out
+
+
+def test_mu_sweep_writes_one_csv_per_mu(tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["simulate", "--scenario", "mu-sweep", "--plant", "linear", "--out", str(out), "--duration", "0.1",
+                 "--no-progress"]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["summary.json"] + [f"timeseries_mu{mu:.2f}.csv" for mu in (0.0, 0.25, 0.5, 0.75, 1.0)]
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["mu"] for r in summary["runs"]] == [0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--scenario", "no-such"], "--scenario"),
+    (["--scenario", "step", "--controller", "pid"], "--controller"),
+    (["--scenario", "step", "--mu", "1.6"], "--mu"),
+    (["--scenario", "step", "--mu", "-0.1"], "--mu"),
+    (["--scenario", "step", "--duration", "-1"], "--duration"),
+    (["--scenario", "step", "--plant", "adams"], "--plant"),
+    (["--scenario", "step", "--direction", "sideways"], "--direction"),
+    (["--scenario", "step", "--demand", "1e6"], "--demand"),
+])
+def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, args, needle):
+    out = tmp_path / "never"
+    rc, err = _main(["simulate", *args, "--out", str(out)], capsys)
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0]
+    assert not out.exists()
+
+
+def test_unwritable_out_dir_is_one_line_exit_2_in_a_real_process(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    result = _cli("simulate", "--scenario", "step", "--plant", "linear", "--out", str(blocker / "sub"))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "output directory" in lines[0] and "Traceback" not in result.stderr
+
+
+def test_failed_run_leaves_no_half_written_file(tmp_path, monkeypatch):
+    from ewb_mj.commands import simulate_cmd
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("simulation diverged")
+
+    monkeypatch.setattr(simulate_cmd, "run_closed_loop", boom)
+    out = tmp_path / "run"
+    with pytest.raises(RuntimeError):
+        main(["simulate", "--scenario", "step", "--plant", "linear", "--out", str(out), "--no-progress"])
+    assert not out.exists() or list(out.iterdir()) == []
+
+
+def test_figures_draws_a_png(tmp_path, capsys):
+    out = tmp_path / "figs"
+    assert main(["figures", "--out", str(out), "--plant", "linear", "--figures", "18"]) == 0
+    png = out / "fig18_step_1_5_1kN.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rc, err = _main(["figures", "--out", str(out), "--figures", "17"], capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "--figures" in err
