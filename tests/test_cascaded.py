@@ -84,7 +84,7 @@ def test_backward_braking_reaches_the_same_force_on_the_other_flank(step_40kn, s
     tail = bwd["t_s"] > 0.4
     assert np.all(bwd["wedge_position_m"][tail] < -1e-3)  # negative x_W
     assert np.all(bwd["motor_angle_rad"][tail] < 0.0)
-    assert np.all(fwd["wedge_position_m"][tail] > 1e-3)
+    assert np.all(fwd["wedge_position_m"][fwd["t_s"] > 0.4] > 1e-3)
 
 
 def test_1_5_1kn_steps_settle_within_2_percent(params, out_dir):
