@@ -305,6 +305,7 @@ class StateFeedbackController(BrakeController):
             1: design_state_feedback(params, direction="forward", sample_time_s=ts, **opts),
             -1: design_state_feedback(params, direction="backward", sample_time_s=ts, **opts),
         }
+        self._fast = {sign: self._precompute(d) for sign, d in self.designs.items()}
         self.trajectory = TrajectoryGenerator(params, mode=trajectory_mode, sample_time_s=base_period_s,
                                               current_limit_a=current_limit_a)
         if not outer_pi:
@@ -365,6 +366,40 @@ class StateFeedbackController(BrakeController):
                 u = np.where(over, root, u)
         return np.clip(u, -p.supply_voltage_v, p.supply_voltage_v)
 
+    def _regulate(self, g: dict, sel, y_all: np.ndarray, ref: np.ndarray, m: Measurement) -> np.ndarray:
+        """Kalman update, regulator, limiter and integrators for the members ``sel``."""
+        y = y_all[sel, : g["ny"]]
+        x_hat = self._x_hat[sel] @ g["P"].T + np.outer(self._u[sel], g["Bp"]) + g["c"] + y @ g["L"].T
+        self._x_hat[sel] = x_hat
+        r = ref[sel]
+        f_meas = m.clamp_force_n[sel]
+        error = r - f_meas
+        f_ref = r + self.pi_gain * error + self._pi_integral[sel] if self.outer_pi else r
+        z = self._z[sel]
+        u = g["a0"] + g["a1"] * f_ref - x_hat @ g["K"] - g["ki"] * z
+        u_lim = self._limit(u, m.motor_current_a[sel], x_hat[:, 3])
+        if self.outer_pi:
+            # Conditional integration: hold the integrators while the command is
+            # limited, and keep them at zero while released: the force sensor
+            # reads only positive forces (its noise is clipped at 0), so an
+            # integral at zero demand would wind the wedge onto the other flank.
+            released = r < self.release_threshold_n
+            free = (np.abs(u_lim - u) < 1e-9) & ~released
+            keep = ~released
+            self._z[sel] = keep * (z + free * (self.sample_time_s * error))
+            self._pi_integral[sel] = keep * (self._pi_integral[sel]
+                                             + free * (self.sample_time_s * self.pi_integral_per_s * error))
+        return u_lim
+
+    @staticmethod
+    def _precompute(d: StateFeedbackDesign) -> dict:
+        """Fold the filter-form Kalman step and the reference into a few matrices."""
+        i_lc = np.eye(d.Ad.shape[0]) - d.L @ d.C
+        return {
+            "P": i_lc @ d.Ad, "Bp": i_lc @ d.Bd, "c": i_lc @ d.ed - d.L @ d.f, "L": d.L, "ny": d.C.shape[0],
+            "K": d.K, "ki": d.k_integral, "a0": d.u_ss0 + d.K @ d.x_ss0, "a1": d.u_ss1 + d.K @ d.x_ss1,
+        }
+
     def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:
         m = measurement
         wheel = np.asarray(m.wheel_direction, dtype=float)
@@ -378,40 +413,15 @@ class StateFeedbackController(BrakeController):
         if (self._count - 1) % self.decimation:
             return self._u
         y_all = np.column_stack([m.clamp_force_n, m.motor_angle_rad, m.motor_current_a])
-        u_new = np.empty(self.batch_size)
-        for sign in (1, -1):
-            sel = self._sign == sign
-            if not np.any(sel):
-                continue
-            d = self.designs[sign]
-            y = y_all[:, : d.C.shape[0]]
-            x_pred = self._x_hat[sel] @ d.Ad.T + np.outer(self._u[sel], d.Bd) + d.ed
-            innovation = y[sel] - x_pred @ d.C.T - d.f
-            x_hat = x_pred + innovation @ d.L.T
-            self._x_hat[sel] = x_hat
-            f_ref = ref[sel].copy()
-            if self.outer_pi:
-                error = ref[sel] - m.clamp_force_n[sel]
-                f_ref = f_ref + self.pi_gain * error + self._pi_integral[sel]
-            x_ss, u_ss = d.steady_state(f_ref)
-            u = u_ss - (x_hat - x_ss) @ d.K - d.k_integral * self._z[sel]
-            u_lim = self._limit(u, m.motor_current_a[sel], x_hat[:, 3])
-            if self.outer_pi:
-                # Conditional integration: hold the integrators while the command is
-                # limited, and keep them at zero while released: the force sensor
-                # reads only positive forces (its noise is clipped at 0), so an
-                # integral at zero demand would wind the wedge onto the other flank.
-                free = np.abs(u_lim - u) < 1e-9
-                released = ref[sel] < self.release_threshold_n
-                self._z[sel] = np.where(released, 0.0, self._z[sel])
-                self._pi_integral[sel] = np.where(released, 0.0, self._pi_integral[sel])
-                free &= ~released
-                error = ref[sel] - m.clamp_force_n[sel]
-                self._z[sel] = np.where(free, self._z[sel] + self.sample_time_s * error, self._z[sel])
-                self._pi_integral[sel] = np.where(
-                    free, self._pi_integral[sel] + self.sample_time_s * self.pi_integral_per_s * error,
-                    self._pi_integral[sel])
-            u_new[sel] = u_lim
+        first = self._sign[0]
+        if np.all(self._sign == first):
+            u_new = self._regulate(self._fast[int(first)], slice(None), y_all, ref, m)
+        else:
+            u_new = np.empty(self.batch_size)
+            for sign in (1, -1):
+                sel = np.flatnonzero(self._sign == sign)
+                if sel.size:
+                    u_new[sel] = self._regulate(self._fast[sign], sel, y_all, ref, m)
         self._u = u_new
         self.reference_n = ref.copy()
         return self._u

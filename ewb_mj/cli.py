@@ -20,9 +20,12 @@ COMMAND_MODULES = (
     "ewb_mj.commands.params_cmd",
     "ewb_mj.commands.statics_cmd",
     "ewb_mj.commands.build_cmd",
+    "ewb_mj.commands.validate_cmd",
     "ewb_mj.commands.view_cmd",
     "ewb_mj.commands.simulate_cmd",
     "ewb_mj.commands.figures_cmd",
+    "ewb_mj.commands.sweep_cmd",
+    "ewb_mj.commands.bench_cmd",
 )
 
 

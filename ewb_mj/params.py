@@ -89,6 +89,8 @@ class BrakeParameters:
     force_sensor_noise_std_n: float = _f(100.0, "clamp-force sensor noise, 1 sigma (0.1 % of range)", nonneg=True)
     encoder_counts_per_rev: int = field(default=4096, metadata={"doc": "motor angle encoder counts (assumed)", "positive": True})
     current_sensor_noise_std_a: float = _f(0.02, "motor current sensor noise, 1 sigma (assumed)", nonneg=True)
+    wheel_speed_threshold_rad_s: float = _f(
+        0.5, "slowest wheel speed whose direction the wheel-speed sensor reports; below it: standstill (assumed)")
     # --- simulation --------------------------------------------------------------
     timestep_s: float = _f(1.0e-4, "multibody integration step")
 

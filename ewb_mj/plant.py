@@ -32,7 +32,8 @@ class Measurement:
     clamp_force_n : clamp force from the caliper-deflection Hall sensor, N (quantised, noisy).
     motor_angle_rad : motor angle from the encoder, rad (quantised).
     motor_current_a : motor current, A (noisy).
-    wheel_direction : sign of the wheel's rotation (+1 forward, -1 backward, 0 standstill).
+    wheel_direction : sign of the wheel's rotation (+1 forward, -1 backward, 0 below the
+        wheel-speed sensor's threshold: standstill).
     """
 
     clamp_force_n: np.ndarray
@@ -67,7 +68,8 @@ class ForceSensor:
             force = self.stuck_value_n.copy()
         angle = np.round(motor_angle_rad / self._count_rad) * self._count_rad
         current = motor_current_a + p.current_sensor_noise_std_a * self._rng.standard_normal(self._b)
-        direction = np.sign(np.where(np.abs(disc_speed_rad_s) < 1e-3, 0.0, disc_speed_rad_s))
+        slow = np.abs(disc_speed_rad_s) < p.wheel_speed_threshold_rad_s
+        direction = np.sign(np.where(slow, 0.0, disc_speed_rad_s))
         return Measurement(force, angle, current, direction)
 
 

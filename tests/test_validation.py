@@ -1,0 +1,100 @@
+"""The validation campaign (issue 4): run --quick once, assert the bounds from
+metrics.json, recompute a fit from the written time series, reproducibility."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ewb_mj.report import write_report
+from ewb_mj.validation import CampaignConfig, fit_percent, run_campaign
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("validate")
+    r = subprocess.run([sys.executable, "-m", "ewb_mj.cli", "validate", "--quick", "--out", str(out)],
+                       capture_output=True, text=True, timeout=900)
+    return out, r
+
+
+def test_quick_campaign_writes_everything(quick):
+    out, r = quick
+    assert r.returncode == 0, r.stderr[-2000:]
+    for name in ("report.md", "metrics.json", "metrics.csv", "bode_forward_mu0.4.png", "pole_errors.png",
+                 "closed_loop_force.png", "nonlinearity_fit.png", "representative.rrd"):
+        assert (out / name).is_file(), name
+    assert "report:" in r.stdout and "recording:" in r.stdout
+    assert not list(out.glob("**/*.tmp"))
+    with open(out / "metrics.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == len(json.loads((out / "metrics.json").read_text())["cases"])
+
+
+def test_baseline_bounds_from_metrics_json(quick):
+    out, _ = quick
+    metrics = json.loads((out / "metrics.json").read_text())
+    cases = metrics["cases"]
+    base = [c for c in cases if c["kind"] == "linearisation" and c.get("holdable") and c["direction"] == "forward"
+            and c["law"] == "linear"]
+    assert len(base) >= 3
+    for c in base:
+        assert c["slow_pole_error_max_pct"] <= 5.0
+        assert c["mag_error_max_db_50hz"] <= 1.0
+        assert c["phase_error_max_deg_50hz"] <= 10.0
+    closed = [c for c in cases if c["kind"] == "closed_loop" and c["effect"] == "baseline"
+              and c["direction"] == "forward"]
+    controllers = {c["controller"] for c in closed}
+    assert controllers == {"cascaded", "state-feedback", "state-feedback-no-pi", "hybrid"}
+    assert {c["mu"] for c in closed} == {0.0, 0.25, 0.5, 0.75, 1.0}
+    assert min(c["fit_force_pct"] for c in closed) >= 95.0
+    # The report quantifies each nonlinearity's loss and states the region.
+    effects = {row["effect"] for row in metrics["summary"]["nonlinearity_losses"]}
+    assert {"nonlinear caliper", "roller-screw efficiency", "rod kinematics (backward)", "large travel (40 kN)",
+            "standstill (stop)"} <= effects
+    assert "forward" in metrics["summary"]["region_statement"]
+
+
+def test_fit_recomputed_from_the_written_time_series(quick):
+    out, _ = quick
+    metrics = json.loads((out / "metrics.json").read_text())
+    case = next(c for c in metrics["cases"] if c.get("timeseries_mujoco") and c["controller"] == "cascaded")
+
+    def column(path, name):
+        with open(out / path) as fh:
+            rows = list(csv.DictReader(fh))
+        return np.array([float(r[name]) for r in rows])
+
+    y = column(case["timeseries_mujoco"], "clamp_force_n")
+    y_hat = column(case["timeseries_linear"], "clamp_force_n")
+    independent = 100.0 * (1.0 - np.sqrt(np.sum((y - y_hat) ** 2)) / np.sqrt(np.sum((y - np.mean(y)) ** 2)))
+    assert case["fit_force_pct"] == pytest.approx(independent, abs=1e-6)
+
+
+def test_fit_definition():
+    y = np.sin(np.linspace(0, 6, 200))
+    assert fit_percent(y, y) == pytest.approx(100.0)
+    assert fit_percent(y, np.full_like(y, y.mean())) == pytest.approx(0.0)
+
+
+def _tiny() -> CampaignConfig:
+    return CampaignConfig(name="tiny", lin_forces_n=(10e3,), lin_mus=(0.4,), lin_directions=("forward",),
+                          lin_laws=("linear",), chirp_cases=(), chirp_duration_s=1.0, controllers=("state-feedback",),
+                          closed_scenarios=(("step", "forward"),), region_forces_n=(), region_directions=(),
+                          region_controller="state-feedback", nonlinear_controllers=(),
+                          nonlinear_directions=("forward",), workers=2)
+
+
+def test_campaign_is_reproducible(params, tmp_path):
+    cfg = _tiny()
+    first = run_campaign(params, cfg, workers=2)
+    second = run_campaign(params, cfg, workers=1)
+    a = write_report(first, tmp_path / "a", "tiny")
+    b = write_report(second, tmp_path / "b", "tiny")
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    assert (tmp_path / "a" / "metrics.json").read_bytes() == (tmp_path / "b" / "metrics.json").read_bytes()
