@@ -13,7 +13,7 @@ $(BIN)/ewb-mj: pyproject.toml
 	@touch $@
 
 run: $(BIN)/ewb-mj
-	$(BIN)/ewb-mj statics-table --out $(OUT)
+	$(BIN)/ewb-mj validate --quick --out $(OUT)/validation
 
 test: $(BIN)/ewb-mj
 	$(BIN)/python -m pytest

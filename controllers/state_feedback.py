@@ -405,10 +405,12 @@ class StateFeedbackController(BrakeController):
         wheel = np.asarray(m.wheel_direction, dtype=float)
         self._sign = np.where(wheel != 0, np.sign(wheel), self._sign)
         traj = self.trajectory.update(t_s, demand_n, self._sign)
-        self.trajectory_n = traj.copy()
-        self.diagnosis_flag = self.trajectory.diagnose(t_s, m.clamp_force_n).copy()
-        self.diagnosis_time_s = self.trajectory.diagnosis_time_s.copy()
         ref = self._shape(traj)
+        # The comfort shaping is the last stage of the trajectory generator: the
+        # loop follows ``ref``, so that is what is logged and diagnosed against.
+        self.trajectory_n = ref.copy()
+        self.diagnosis_flag = self.trajectory.diagnose_against(t_s, ref, m.clamp_force_n).copy()
+        self.diagnosis_time_s = self.trajectory.diagnosis_time_s.copy()
         self._count += 1
         if (self._count - 1) % self.decimation:
             return self._u

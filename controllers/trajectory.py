@@ -229,11 +229,17 @@ class TrajectoryGenerator:
 
     def diagnose(self, t_s: float, measured_force_n: np.ndarray) -> np.ndarray:
         """Compare the trajectory with the measured force; return the (latched) flag."""
+        return self.diagnose_against(t_s, self.trajectory_n, measured_force_n)
+
+    def diagnose_against(self, t_s: float, reference_n: np.ndarray, measured_force_n: np.ndarray) -> np.ndarray:
+        """Compare a reference derived from the trajectory (e.g. after a controller's
+        own shaping stage) with the measured force; return the (latched) flag."""
+        reference_n = np.asarray(reference_n, dtype=float)
         dt = self.sample_time_s
         meas = np.asarray(measured_force_n, dtype=float)
-        tolerance = self.diagnosis_threshold_n + self.diagnosis_relative * self.trajectory_n
+        tolerance = self.diagnosis_threshold_n + self.diagnosis_relative * reference_n
         active = t_s >= self._blank_until_s
-        exceeded = active & (np.abs(self.trajectory_n - meas) > tolerance)
+        exceeded = active & (np.abs(reference_n - meas) > tolerance)
         self._exceeded_s = np.where(exceeded, self._exceeded_s + dt, 0.0)
         tracking = self._exceeded_s >= self.diagnosis_persistence_s - 0.5 * dt
         frozen = np.zeros(self.batch_size, dtype=bool)

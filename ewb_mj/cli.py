@@ -21,6 +21,8 @@ COMMAND_MODULES = (
     "ewb_mj.commands.statics_cmd",
     "ewb_mj.commands.build_cmd",
     "ewb_mj.commands.validate_cmd",
+    "ewb_mj.commands.design_cmd",
+    "ewb_mj.commands.table_cmd",
     "ewb_mj.commands.view_cmd",
     "ewb_mj.commands.simulate_cmd",
     "ewb_mj.commands.figures_cmd",
@@ -43,10 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMAND_MODULES:
         try:
             module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # a command whose optional parts are missing
-            if exc.name and exc.name.startswith(("ewb_mj", "controllers", "viz")):
-                raise
-            continue
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # a command module that is not part of this checkout
+                continue
+            raise
         module.register(sub)
     return parser
 

@@ -70,7 +70,9 @@ def test_no_pi_fig14(params, no_pi_sweep):
 
 
 def test_complete_structure_fig15(params, pi_sweep):
-    scenario, _, metrics = pi_sweep
+    scenario, members, metrics = pi_sweep
+    for member in members:  # a healthy brake raises no diagnosis
+        assert not np.any(member["diagnosis_flag"])
     rises = np.array([m["rise_time_s"] for m in metrics])
     for m in metrics:
         assert m["overshoot_pct"] < 2.0
@@ -96,3 +98,12 @@ def test_reduced_and_multibody_step_responses_agree(params, controller):
     y, y_hat = traces["mujoco"], traces["linear"]
     fit = 100.0 * (1.0 - np.linalg.norm(y - y_hat) / np.linalg.norm(y - y.mean()))
     assert fit >= 95.0, fit
+
+
+def test_stuck_sensor_raises_the_diagnosis_within_50_ms(params):
+    scenario = build_scenario("stuck-sensor", params)
+    series = run_closed_loop(make_plant("mujoco", params, scenario), make_controller("state-feedback", params),
+                             scenario)
+    fault_s = scenario.faults[0].time_s
+    raised = series["diagnosis_time_s"][0]
+    assert np.isfinite(raised) and 0.0 <= raised - fault_s <= 0.050

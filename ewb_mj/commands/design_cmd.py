@@ -1,0 +1,54 @@
+"""``ewb-mj design``: the state-feedback design and its closed loop against mu.
+
+Prints the Riccati and Kalman gains of the PI state feedback (designed on the
+reduced model at mu = 1) and, for the design without the outer PI loop, the
+closed loop's static gain clamp force / reference and its spectral radius
+against mu (observer included): the paper's Fig. 14 as numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from .common import add_params_options, dumps, params_from_args
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("design", help="state-feedback design: gains, closed-loop static gain against mu")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_params_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from controllers.state_feedback import closed_loop_static_gain, design_state_feedback
+
+    params = params_from_args(args)
+    mus = np.round(np.linspace(0.0, 1.0, 11), 2)
+    out = {"mu": mus.tolist()}
+    for name, integral in (("no_pi", False), ("pi", True)):
+        design = design_state_feedback(params, integral=integral)
+        gain = closed_loop_static_gain(params, design, mus)
+        out[name] = {
+            "riccati_gain": design.K.tolist(),
+            "integral_gain_v_per_n_s": design.k_integral,
+            "kalman_gain": design.L.tolist(),
+            "static_gain": gain[:, 0].tolist(),
+            "spectral_radius": gain[:, 1].tolist(),
+        }
+    if args.json:
+        print(dumps(out))
+        return 0
+    print("PI state feedback, designed on the reduced model at mu = 1 (sample time 0.1 ms)")
+    print("  Riccati gain K (x_W, v_W, theta_M, omega_M, i_M):", np.array2string(np.array(out["no_pi"]["riccati_gain"]),
+                                                                             precision=4))
+    print(f"  with integral: k_i = {out['pi']['integral_gain_v_per_n_s']:.4g} V/(N s)")
+    print()
+    print("| mu | static gain, no PI | spectral radius, no PI | static gain, with PI | spectral radius, with PI |")
+    print("|---|---|---|---|---|")
+    for i, mu in enumerate(mus):
+        print(f"| {mu:.1f} | {out['no_pi']['static_gain'][i]:.4f} | {out['no_pi']['spectral_radius'][i]:.5f} | "
+              f"{out['pi']['static_gain'][i]:.4f} | {out['pi']['spectral_radius'][i]:.5f} |")
+    return 0
