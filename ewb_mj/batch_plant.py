@@ -1,0 +1,496 @@
+"""The multibody plant on ``mujoco.batch.Batch``: many simulations stepped together.
+
+:class:`BatchMujocoPlant` is :class:`ewb_mj.mujoco_plant.MujocoPlant` with the
+Python loop over simulations replaced by numpy over the batch axis: per physics
+step it reads the bound ``sensordata``, ``ten_velocity``, ``ten_length`` and
+``qvel`` of every simulation, computes the pads' semi-implicit Coulomb friction
+(control and per-simulation implicit slope in ``actuator_biasprm[:, act, 2]``,
+an expanded model field) and the roller screw's efficiency loss for all of them
+at once, writes the bound ``ctrl`` and calls ``Batch.step`` once, on ``nthread``
+threads. The physics is MujocoPlant's, step by step:
+
+* with ``tanh="libm"`` the friction laws use :func:`math.tanh` (what MujocoPlant
+  uses) and a batch reproduces MujocoPlant bit for bit; batches of up to
+  :data:`SCALAR_MAX` simulations then run the laws as Python scalars, which is
+  faster than numpy on arrays that small;
+* with ``tanh="numpy"`` (faster for large batches) they use :func:`numpy.tanh`,
+  which differs from libm's in the last bit for about a quarter of its
+  arguments: results agree with MujocoPlant to rounding (about 1e-13 relative
+  over a closed-loop run).
+
+By default (``tanh=None``) batches of up to :data:`SCALAR_MAX` use ``libm`` and
+larger ones ``numpy``.
+
+Results never depend on ``nthread`` (``mujoco.batch`` is bit-identical to a loop
+at any thread count).
+
+Per-simulation parameters (``member_params``): each simulation may have its own
+:class:`~ewb_mj.params.BrakeParameters` (e.g. a caliper stiffness per member)
+as long as the fields of :data:`SHARED_FIELDS` (sensors, supply, timestep, the
+spring and screw laws) are equal. The model is compiled once per distinct set;
+the model fields that differ are expanded per simulation, so every simulation
+runs exactly the model MujocoPlant would compile for its parameters.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from .mujoco_plant import DISC_MODES, SimulationDiverged, compile_model
+from .params import BrakeParameters
+from .plant import BrakePlant, ForceSensor, Measurement
+
+__all__ = ["BatchMujocoPlant", "make_batch_plant", "SHARED_FIELDS", "batch_key", "TANH_MODES", "DIVERGE_MODES",
+           "SCALAR_MAX"]
+
+#: Parameter fields every member of one batch must share (sensors, supply and
+#: timestep are read from the batch's parameter set; the laws select code paths).
+SHARED_FIELDS = (
+    "caliper_stiffness_law",
+    "screw_model",
+    "supply_voltage_v",
+    "quiescent_current_a",
+    "force_sensor_range_n",
+    "force_sensor_bits",
+    "force_sensor_noise_std_n",
+    "encoder_counts_per_rev",
+    "current_sensor_noise_std_a",
+    "timestep_s",
+)
+
+TANH_MODES = ("numpy", "libm")
+#: Largest batch whose friction laws run as Python scalars (``tanh="libm"``).
+SCALAR_MAX = 4
+#: ``raise``: a non-finite state raises :class:`SimulationDiverged` (as MujocoPlant);
+#: ``freeze``: the diverged simulations stop where they were and are flagged in ``diverged``.
+DIVERGE_MODES = ("raise", "freeze")
+
+# MuJoCo warnings after which a simulation's state is no longer the physics (it was reset).
+_BAD_WARNINGS = [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
+                 int(mujoco.mjtWarning.mjWARN_BADQVEL)]
+
+
+def batch_key(p: BrakeParameters) -> tuple:
+    """The values of :data:`SHARED_FIELDS`: parameter sets with equal keys can share one batch."""
+    return tuple(getattr(p, name) for name in SHARED_FIELDS)
+
+
+def _libm_tanh(x: np.ndarray) -> np.ndarray:
+    """Element-wise :func:`math.tanh` (libm), bit-identical to the scalar loop of MujocoPlant."""
+    return np.fromiter(map(math.tanh, x.ravel().tolist()), dtype=float, count=x.size).reshape(x.shape)
+
+
+def _as_index(ids: np.ndarray) -> slice | np.ndarray:
+    """Consecutive indices as a slice (a view, not a copy, when indexing), else the indices."""
+    if ids.size and np.all(np.diff(ids) == 1):
+        return slice(int(ids[0]), int(ids[-1]) + 1)
+    return ids
+
+
+def _differing_fields(models: Sequence[mujoco.MjModel]) -> list[str]:
+    """Model fields (of ``mujoco.batch.MODEL_FIELDS``) whose values differ between the models."""
+    out = []
+    base = models[0]
+    for name in sorted(mjbatch.MODEL_FIELDS):
+        if name.startswith("opt."):
+            attr = name[4:]
+            ref = np.asarray(getattr(base.opt, attr))
+            if any(not np.array_equal(ref, np.asarray(getattr(m.opt, attr))) for m in models[1:]):
+                out.append(name)
+            continue
+        ref = getattr(base, name, None)
+        if not isinstance(ref, np.ndarray):
+            continue
+        if any(not np.array_equal(ref, getattr(m, name)) for m in models[1:]):
+            out.append(name)
+    return out
+
+
+class _Snapshots(Sequence):
+    """A read-only sequence whose item ``i`` is ``fetch(i)`` (made on access)."""
+
+    def __init__(self, n: int, fetch) -> None:
+        self._n = n
+        self._fetch = fetch
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, index):  # type: ignore[override]
+        if isinstance(index, slice):
+            return [self._fetch(i) for i in range(*index.indices(self._n))]
+        if index < 0:
+            index += self._n
+        if not 0 <= index < self._n:
+            raise IndexError(f"simulation {index} out of range (batch of {self._n})")
+        return self._fetch(index)
+
+
+class BatchMujocoPlant(BrakePlant):
+    """A batch of multibody caliper simulations on ``mujoco.batch.Batch``.
+
+    Parameters
+    ----------
+    params : the parameter set (of every member unless ``member_params`` is given;
+        its sensor fields, supply voltage and timestep apply to the whole batch).
+    batch_size : number of simulations ``B``.
+    control_period_s : time of one :meth:`step`, s; a whole number of physics steps.
+    disc_mode : ``"bench"`` or ``"free"`` (as :class:`~ewb_mj.mujoco_plant.MujocoPlant`).
+    seed : sensor noise seed.
+    nthread : threads of the batch (None: ``min(B, os.cpu_count())``); results do not depend on it.
+    member_params : one parameter set per simulation (length ``B``), or None.
+    tanh : ``"numpy"`` (fast for large batches), ``"libm"`` (bit-identical to MujocoPlant) or None
+        (``libm`` up to :data:`SCALAR_MAX` simulations, else ``numpy``); see the module docstring.
+    common_noise : draw one sensor-noise sample per step and give it to every member,
+        so that a member's run does not depend on the batch it is in (it equals a
+        batch of one with the same seed); False: independent noise per member,
+        as MujocoPlant.
+    on_diverge : ``"raise"`` (as MujocoPlant) or ``"freeze"``: a simulation whose state
+        turns non-finite, or which MuJoCo had to reset (bad qacc/qpos/qvel warning),
+        stops stepping and is flagged in :attr:`diverged` (time in :attr:`diverged_time_s`).
+    """
+
+    def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
+                 disc_mode: str = "bench", seed: int | None = 0, nthread: int | None = None,
+                 member_params: Sequence[BrakeParameters] | None = None, tanh: str | None = None,
+                 common_noise: bool = False, on_diverge: str = "raise") -> None:
+        super().__init__(params, batch_size, control_period_s, seed)
+        if disc_mode not in DISC_MODES:
+            raise ValueError(f"disc_mode: must be one of {', '.join(DISC_MODES)}, got {disc_mode!r}")
+        if tanh is None:
+            tanh = "libm" if int(batch_size) <= SCALAR_MAX else "numpy"
+        if tanh not in TANH_MODES:
+            raise ValueError(f"tanh: must be one of {', '.join(TANH_MODES)}, got {tanh!r}")
+        if on_diverge not in DIVERGE_MODES:
+            raise ValueError(f"on_diverge: must be one of {', '.join(DIVERGE_MODES)}, got {on_diverge!r}")
+        b = self.batch_size
+        members = [params] * b if member_params is None else list(member_params)
+        if len(members) != b:
+            raise ValueError(f"member_params: needs {b} parameter sets, got {len(members)}")
+        key = batch_key(params)
+        for i, mp in enumerate(members):
+            if batch_key(mp) != key:
+                bad = [n for n, u, v in zip(SHARED_FIELDS, key, batch_key(mp), strict=True) if u != v]
+                raise ValueError(f"member_params[{i}]: must share {', '.join(bad)} with params")
+        self.member_params = tuple(members)
+        self.disc_mode = disc_mode
+        self._tanh = np.tanh if tanh == "numpy" else _libm_tanh
+        self.tanh_mode = tanh
+        self._scalar = tanh == "libm" and b <= SCALAR_MAX
+        self.on_diverge = on_diverge
+        if common_noise:
+            # A batch of one's noise, broadcast: every member sees the same sample per step.
+            self.sensors = ForceSensor(params, 1, seed)
+
+        # --- models: one per distinct parameter set; differing fields expanded ---------
+        distinct: dict[BrakeParameters, int] = {}
+        for mp in members:
+            distinct.setdefault(mp, len(distinct))
+        compiled = [compile_model(mp, disc_mode) for mp in distinct]
+        self.model = compiled[0]
+        m = self.model
+        for other in compiled[1:]:
+            if (other.nq, other.nv, other.nu, other.na, other.nsensordata, other.ntendon) != (
+                    m.nq, m.nv, m.nu, m.na, m.nsensordata, m.ntendon):
+                raise ValueError("member_params: the parameter sets compile to models of different sizes")
+        n_sub = control_period_s / m.opt.timestep
+        if abs(n_sub - round(n_sub)) > 1e-6 or round(n_sub) < 1:
+            raise ValueError(
+                f"control_period_s: must be a whole multiple of the timestep {m.opt.timestep} s, got {control_period_s}"
+            )
+        self.substeps = int(round(n_sub))
+        if nthread is None:
+            nthread = min(b, os.cpu_count() or 1)
+        self.batch = mjbatch.Batch(m, b, nthread=int(nthread))
+        member_model = [distinct[mp] for mp in members]
+        for name in _differing_fields(compiled):
+            values = self.batch.expand(name)
+            for i, j in enumerate(member_model):
+                src = getattr(compiled[j].opt, name[4:]) if name.startswith("opt.") else getattr(compiled[j], name)
+                values[i] = src
+        self._bias = self.batch.expand("actuator_biasprm")
+
+        # --- indices --------------------------------------------------------------------
+        self._disc_act = m.actuator("disc_speed").id
+        self._motor_act = m.actuator("motor").id
+        self._disc_dof = int(m.joint("disc_rotation").dofadr[0])
+        q = {n: int(m.joint(n).qposadr[0]) for n in ("wedge_x", "wedge_y", "spindle_rotation", "caliper_bridge")}
+        v = {n: int(m.joint(n).dofadr[0]) for n in ("wedge_x", "spindle_rotation")}
+        self._q, self._v = q, v
+        self._touch = np.array([m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0]])
+        self._screw = int(m.tendon("screw").id)
+        self._slip = np.array([m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id])
+        self._fric_act = np.array([m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id])
+        self._loss_act = int(m.actuator("screw_loss").id)
+        # As slices where consecutive: views instead of copies in the per-step indexing.
+        self._fric_idx, self._touch_idx = _as_index(self._fric_act), _as_index(self._touch)
+        self._slip_idx = _as_index(self._slip)
+
+        # --- bound data -----------------------------------------------------------------
+        bt = self.batch
+        self._qpos, self._qvel = bt.bind("qpos"), bt.bind("qvel")
+        self._act, self._ctrl = bt.bind("act"), bt.bind("ctrl")
+        self._sensordata = bt.bind("sensordata")
+        self._ten_length, self._ten_velocity = bt.bind("ten_length"), bt.bind("ten_velocity")
+        self._state = bt.state
+        self._warning = bt.warning
+
+        def column(view: np.ndarray, index: int) -> int:
+            """Column of ``view[:, index]`` in the state rows (the views share their memory)."""
+            offset = view.__array_interface__["data"][0] - self._state.__array_interface__["data"][0]
+            return offset // self._state.itemsize + index
+
+        self._state_cols = np.array([column(self._qpos, q["wedge_x"]), column(self._qvel, v["wedge_x"]),
+                                     column(self._qpos, q["spindle_rotation"]),
+                                     column(self._qvel, v["spindle_rotation"]), column(self._act, 0)])
+
+        # --- per-member constants (B,) --------------------------------------------------
+        def col(fn) -> np.ndarray:
+            return np.array([fn(mp) for mp in members], dtype=float)
+
+        ts = m.opt.timestep
+        self._v_reg = col(lambda p: p.pad_slip_regularisation_m_s)[:, None]
+        self._w_reg = col(lambda p: p.screw_friction_regularisation_rad_s)
+        self._lag = col(lambda p: min(1.0, ts / p.pad_friction_lag_s))[:, None]
+        self._ratio = col(lambda p: p.screw_ratio_m_per_rad)
+        self._loss_drive = col(lambda p: 1.0 / p.screw_efficiency_driving - 1.0)
+        self._loss_back = col(lambda p: 1.0 - p.screw_efficiency_backdriving)
+        self._use_efficiency = params.screw_model == "efficiency"
+        self._k_ax = np.array([compiled[j].tendon_stiffness[self._screw] for j in member_model])
+        self._d_ax = np.array([compiled[j].tendon_damping[self._screw] for j in member_model])
+        self._tan_alpha = col(lambda p: math.tan(p.wedge_angle_rad))
+        self._r_eff = col(lambda p: p.effective_radius_m)
+        self._k_lin = col(lambda p: p.caliper_stiffness_n_per_m)
+        self._k1 = col(lambda p: p.caliper_k1_n_per_m)
+        self._k3 = col(lambda p: p.caliper_k3_n_per_m3)
+        self._key = m.keyframe("released").id
+
+        self.pad_friction_n = np.zeros((b, 2))
+        self.pad_normal_n = np.zeros((b, 2))
+        self.diverged = np.zeros(b, dtype=bool)
+        self.diverged_time_s = np.full(b, np.nan)
+        self.reset()
+
+    # --- interface --------------------------------------------------------------------
+    def reset(self, state: np.ndarray | None = None) -> Measurement:
+        bt = self.batch
+        bt.reset(keyframe=self._key, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        if state is not None:
+            x = np.broadcast_to(np.asarray(state, dtype=float), (self.batch_size, 5))
+            q, v = self._q, self._v
+            self._qpos[:, q["wedge_x"]] = x[:, 0]
+            self._qpos[:, q["wedge_y"]] = np.abs(x[:, 0]) * self._tan_alpha
+            self._qvel[:, v["wedge_x"]] = x[:, 1]
+            self._qpos[:, q["spindle_rotation"]] = x[:, 2]
+            self._qvel[:, v["spindle_rotation"]] = x[:, 3]
+            self._act[:, 0] = x[:, 4]
+        self._bias[:, self._fric_act, 2] = 0.0
+        bt.forward()
+        self.time_s = 0.0
+        self.pad_friction_n = np.zeros((self.batch_size, 2))
+        self.pad_normal_n = np.zeros((self.batch_size, 2))
+        self._normal_filtered = np.zeros((self.batch_size, 2))
+        self.last_voltage_v = np.zeros(self.batch_size)
+        self.diverged = np.zeros(self.batch_size, dtype=bool)
+        self.diverged_time_s = np.full(self.batch_size, np.nan)
+        self._alive: np.ndarray | None = None  # ids still stepping (None: all)
+        self._warn_base = self._bad_warning_counts()
+        return self.measure()
+
+    def set_disc_speed(self, speed_rad_s: np.ndarray | float) -> None:
+        speed = np.broadcast_to(np.asarray(speed_rad_s, dtype=float), (self.batch_size,))
+        if self.disc_mode == "bench":
+            self._ctrl[:, self._disc_act] = speed
+        self._qvel[:, self._disc_dof] = speed
+
+    def set_disc_target(self, speed_rad_s: np.ndarray | float) -> None:
+        """Change only the bench drum's speed demand (the disc follows through its speed control)."""
+        self._ctrl[:, self._disc_act] = np.broadcast_to(np.asarray(speed_rad_s, dtype=float), (self.batch_size,))
+
+    def _advance(self, motor_voltage_v: np.ndarray) -> None:
+        if self._scalar:
+            self._advance_scalar(motor_voltage_v)
+        else:
+            self._advance_vector(motor_voltage_v)
+        self.pad_normal_n = self._sensordata[:, self._touch].copy()
+        self._check_finite()
+
+    def _advance_scalar(self, motor_voltage_v: np.ndarray) -> None:
+        """MujocoPlant's loop over simulations, on the batch's bound arrays (small batches)."""
+        ctrl, sens, tvel, tlen, qvel, bias = (self._ctrl, self._sensordata, self._ten_velocity, self._ten_length,
+                                              self._qvel, self._bias)
+        (ti, to), (si, so), (fi, fo) = self._touch.tolist(), self._slip.tolist(), self._fric_act.tolist()
+        screw, sdof, loss_act, motor = self._screw, self._v["spindle_rotation"], self._loss_act, self._motor_act
+        tanh, use_eff = math.tanh, self._use_efficiency
+        filt, friction = self._normal_filtered, self.pad_friction_n
+        members = [(b, float(self.friction_coefficient[b]), float(self._v_reg[b, 0]), float(self._lag[b, 0]),
+                    float(self._w_reg[b]), float(self._k_ax[b]), float(self._d_ax[b]), float(self._ratio[b]),
+                    float(self._loss_drive[b]), float(self._loss_back[b])) for b in range(self.batch_size)]
+        for b in range(self.batch_size):
+            ctrl[b, motor] = motor_voltage_v[b]
+        alive = None if self._alive is None else set(self._alive.tolist())
+        for _ in range(self.substeps):
+            for b, mu, v_reg, lag, w_reg, k_ax, d_ax, ratio, drive, back in members:
+                if alive is not None and b not in alive:
+                    continue
+                fb = filt[b]
+                fb[0] += lag * (sens[b, ti] - fb[0])
+                fb[1] += lag * (sens[b, to] - fb[1])
+                for k, (act, ten) in enumerate(((fi, si), (fo, so))):
+                    v_t = tvel[b, ten]
+                    th = tanh(-v_t / v_reg)
+                    c = mu * fb[k] * (1.0 - th * th) / v_reg
+                    bias[b, act, 2] = -c
+                    ctrl[b, act] = mu * fb[k] * th + c * v_t
+                    friction[b, k] = mu * fb[k] * th
+                if use_eff:
+                    f_ax = k_ax * tlen[b, screw] + d_ax * tvel[b, screw]
+                    omega = qvel[b, sdof]
+                    cl = drive if f_ax * omega > 0 else back
+                    ctrl[b, loss_act] = -cl * ratio * abs(f_ax) * tanh(omega / w_reg)
+            self._step()
+
+    def _advance_vector(self, motor_voltage_v: np.ndarray) -> None:
+        """The friction laws in numpy over the batch."""
+        ctrl, sens, tvel, tlen, qvel = self._ctrl, self._sensordata, self._ten_velocity, self._ten_length, self._qvel
+        bias = self._bias
+        fric_act, touch, slip = self._fric_idx, self._touch_idx, self._slip_idx
+        tanh = self._tanh
+        screw, sdof, loss_act = self._screw, self._v["spindle_rotation"], self._loss_act
+        v_reg, lag = self._v_reg, self._lag
+        mu = self.friction_coefficient[:, None]
+        filt = self._normal_filtered
+        ctrl[:, self._motor_act] = motor_voltage_v
+        friction = self.pad_friction_n
+        for _ in range(self.substeps):
+            # MujocoPlant's laws, element for element (same operations in the same order).
+            filt += lag * (sens[:, touch] - filt)
+            v_t = tvel[:, slip]
+            th = tanh(-v_t / v_reg)
+            muf = mu * filt
+            c = muf * (1.0 - th * th) / v_reg
+            bias[:, fric_act, 2] = -c
+            ctrl[:, fric_act] = muf * th + c * v_t
+            friction[:] = muf * th
+            if self._use_efficiency:
+                f_ax = self._k_ax * tlen[:, screw] + self._d_ax * tvel[:, screw]
+                omega = qvel[:, sdof]
+                cl = np.where(f_ax * omega > 0, self._loss_drive, self._loss_back)
+                ctrl[:, loss_act] = -cl * self._ratio * np.abs(f_ax) * tanh(omega / self._w_reg)
+            self._step()
+
+    def _step(self) -> None:
+        """One physics step of the simulations still running."""
+        try:
+            self.batch.step(self._alive)
+        except mjbatch.SimulationError as exc:
+            if self.on_diverge == "raise":
+                raise SimulationDiverged(
+                    f"simulation {int(exc.ids[0])} failed at t = {self.time_s:.6f} s: {exc}") from exc
+            self._freeze(np.isin(np.arange(self.batch_size), exc.ids))
+
+    def _bad_warning_counts(self) -> np.ndarray:
+        # warning: (B, mjNWARNING, 2) of (lastinfo, number)
+        return self._warning[:, _BAD_WARNINGS, 1].sum(axis=1)
+
+    def _check_finite(self) -> None:
+        if np.isfinite(self._state).all() and self.on_diverge == "raise":
+            return
+        bad = ~np.isfinite(self._state).all(axis=1)
+        if self.on_diverge == "raise":
+            b = int(np.flatnonzero(bad)[0])
+            raise SimulationDiverged(
+                f"simulation {b} diverged at t = {self.time_s:.6f} s (non-finite state); reduce timestep_s"
+            )
+        bad |= self._bad_warning_counts() > self._warn_base
+        self._freeze(bad)
+
+    def _freeze(self, bad: np.ndarray) -> None:
+        """Stop stepping the simulations flagged in ``bad`` (on_diverge="freeze")."""
+        new = bad & ~self.diverged
+        if np.any(new):
+            self.diverged |= new
+            self.diverged_time_s[new] = self.time_s + self.control_period_s
+            self._alive = np.flatnonzero(~self.diverged).astype(np.int32)
+
+    # --- one simulation -----------------------------------------------------------------
+    def get_model(self, index: int) -> mujoco.MjModel:
+        """Simulation ``index``'s model (a copy, with its per-simulation fields)."""
+        return self.batch.get_model(index)
+
+    def get_data(self, index: int) -> mujoco.MjData:
+        """Simulation ``index``'s state in a new MjData, forwarded (``mj_forward``) on its model.
+
+        Unlike ``MujocoPlant.data[i]``, whose derived fields are a step behind its
+        state (as ``mj_step`` leaves them), these are computed at the state itself.
+        """
+        data = self.batch.get_data(index)
+        mujoco.mj_forward(self.get_model(index), data)
+        return data
+
+    @property
+    def data(self) -> Sequence[mujoco.MjData]:
+        """``data[i]``: :meth:`get_data` ``(i)`` (a snapshot made on access)."""
+        return _Snapshots(self.batch_size, self.get_data)
+
+    @property
+    def models(self) -> Sequence[mujoco.MjModel]:
+        """``models[i]``: :meth:`get_model` ``(i)``."""
+        return _Snapshots(self.batch_size, self.get_model)
+
+    # --- states -----------------------------------------------------------------------
+    @property
+    def true_state(self) -> np.ndarray:
+        return self._state[:, self._state_cols]
+
+    @property
+    def caliper_deflection_m(self) -> np.ndarray:
+        """Deflection of the caliper bridge, m."""
+        return self._qpos[:, self._q["caliper_bridge"]].copy()
+
+    @property
+    def clamp_force_n(self) -> np.ndarray:
+        defl = self.caliper_deflection_m
+        if self.params.caliper_stiffness_law == "linear":
+            return self._k_lin * defl
+        return self._k1 * defl + self._k3 * defl**3
+
+    @property
+    def brake_torque_nm(self) -> np.ndarray:
+        return self.pad_friction_n.sum(axis=1) * self._r_eff
+
+    @property
+    def disc_speed_rad_s(self) -> np.ndarray:
+        return self._qvel[:, self._disc_dof].copy()
+
+    @property
+    def spindle_force_n(self) -> np.ndarray:
+        """Axial screw force F_ax, N (positive pushes the nut along the spindle axis)."""
+        return self._k_ax * self._ten_length[:, self._screw] + self._d_ax * self._ten_velocity[:, self._screw]
+
+    @property
+    def motor_torque_nm(self) -> np.ndarray:
+        """Electromagnetic motor torque k_M i_M, N m."""
+        return self.true_state[:, 4] * self.params.motor_torque_constant_nm_per_a
+
+
+def make_batch_plant(params: BrakeParameters, scenario, seed: int | None = 0, control_period_s: float = 1e-4,
+                     **options) -> BatchMujocoPlant:
+    """The batched multibody plant a scenario needs (as ``runner.make_plant("mujoco", ...)``).
+
+    Parameters
+    ----------
+    params : parameter set.
+    scenario : :class:`ewb_mj.scenarios.Scenario` (batch size and disc mode).
+    seed : sensor noise seed.
+    control_period_s : control period, s.
+    options : keyword arguments of :class:`BatchMujocoPlant` (``nthread``, ``member_params``, ...).
+    """
+    return BatchMujocoPlant(params, batch_size=scenario.batch_size, control_period_s=control_period_s,
+                            disc_mode=scenario.disc_mode, seed=seed, **options)

@@ -1,0 +1,228 @@
+"""Benchmark of the simulation on the machine it runs on.
+
+Every figure is the median of ``repeats`` timed runs (wall clock):
+
+* ``bare_physics``: microseconds per ``mj_step`` of the caliper model at its
+  timestep, stepped in C (``mj_step(m, d, nstep)``) from a clamped state, and
+  the real-time factor that gives;
+* ``closed_loop``: one closed-loop run of the ``step`` scenario per controller
+  on the batched multibody plant with one simulation (``plant="batch"``) and on
+  the Python-loop plant (``plant="loop"``, :class:`~ewb_mj.mujoco_plant.MujocoPlant`):
+  real-time factor (simulated s per wall s), microseconds per control period,
+  and the wall time over the bare ``mj_step`` loop of the same number of steps
+  (``wall_over_bare``: the cost of everything Python does in the loop);
+* ``batched``: the cascaded controller on batches of simulations: simulated
+  seconds (summed over the batch) per wall second, the same for the bare batched
+  physics (``mujoco.batch.Batch.step(nstep=...)``), the Python share on top of
+  it (``python_overhead_pct``) and the throughput over one simulation's;
+* ``reduced``: the closed loop on the reduced (linear) plant.
+
+``run_benchmark(quick=True)`` runs a tiny version (CI checks the command, not
+the numbers).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable, Sequence
+
+import mujoco
+import numpy as np
+
+from .params import BrakeParameters, nominal_parameters
+
+__all__ = ["run_benchmark", "format_table", "CONTROLLERS", "BATCH_SIZES"]
+
+CONTROLLERS = ("cascaded", "state-feedback", "state-feedback-no-pi", "hybrid")
+BATCH_SIZES = (1, 16, 64, 256)
+
+
+def _median_time(fn: Callable[[], object], repeats: int) -> float:
+    return _median_times([fn], repeats)[0]
+
+
+def _median_times(fns: Sequence[Callable[[], object]], repeats: int) -> list[float]:
+    """Median wall time of each function; the repeats alternate between them, so that a
+    change of the machine's load during the benchmark affects all of them alike."""
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for fn, t in zip(fns, times, strict=True):
+            t0 = time.perf_counter()
+            fn()
+            t.append(time.perf_counter() - t0)
+    return [statistics.median(t) for t in times]
+
+
+def _clamped_state(p: BrakeParameters) -> tuple[mujoco.MjModel, np.ndarray]:
+    """The model and an integration state with the brake clamped (contacts loaded) at bench speed."""
+    from .mujoco_plant import compile_model
+
+    m = compile_model(p)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.keyframe("released").id)
+    d.ctrl[m.actuator("motor").id] = 2.0
+    d.ctrl[m.actuator("disc_speed").id] = p.bench_disc_speed_rad_s
+    d.qvel[m.joint("disc_rotation").dofadr[0]] = p.bench_disc_speed_rad_s
+    mujoco.mj_step(m, d, 1500)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    return m, state
+
+
+def bare_physics(p: BrakeParameters, n_steps: int, repeats: int) -> dict:
+    """Microseconds per bare ``mj_step`` (C loop) from a clamped state."""
+    m, state = _clamped_state(p)
+    d = mujoco.MjData(m)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+
+    def run() -> None:
+        mujoco.mj_setState(m, d, state, spec)
+        mujoco.mj_step(m, d, n_steps)
+
+    wall = _median_time(run, repeats)
+    us = wall / n_steps * 1e6
+    return {"us_per_step": us, "realtime_factor": m.opt.timestep * 1e6 / us, "timestep_s": m.opt.timestep,
+            "steps": n_steps}
+
+
+def _scenario(p: BrakeParameters, duration_s: float, batch: int):
+    from .scenarios import build_scenario
+
+    s = build_scenario("step", p, duration_s=duration_s)
+    if batch > 1:
+        s = dataclasses.replace(s, batch_mu=tuple(float(v) for v in np.linspace(0.2, 0.8, batch)))
+    return s
+
+
+def closed_loop(p: BrakeParameters, controller, plant_factory: Callable, duration_s: float,
+                batch: int = 1) -> Callable[[], object]:
+    """One closed-loop run of the step scenario (a function to time)."""
+    from .runner import run_closed_loop
+
+    scenario = _scenario(p, duration_s, batch)
+    plant = plant_factory(scenario)
+    return lambda: run_closed_loop(plant, controller, scenario)
+
+
+def bare_batch(p: BrakeParameters, batch: int, n_steps: int, nthread: int) -> Callable[[], None]:
+    """``n_steps`` bare batched steps of ``batch`` clamped simulations, in C (a function to time)."""
+    m, state = _clamped_state(p)
+    b = mujoco.batch.Batch(m, batch, nthread=nthread)
+    b.bind("sensordata")  # the plant's bound outputs, copied after each call
+    b.bind("ten_velocity")
+    b.bind("ten_length")
+
+    def run() -> None:
+        b.state[:] = state
+        b.step(nstep=n_steps)
+
+    return run
+
+
+def run_benchmark(*, quick: bool = False, repeats: int | None = None, controllers: Sequence[str] = CONTROLLERS,
+                  batch_sizes: Sequence[int] = BATCH_SIZES, nthread: int | None = None,
+                  params: BrakeParameters | None = None) -> dict:
+    """Run the benchmark; return the figures (see the module docstring).
+
+    Parameters
+    ----------
+    quick : tiny durations (a smoke test; the numbers mean little).
+    repeats : timed repeats per figure (default 3, quick 2).
+    controllers : controllers of the closed-loop figures.
+    batch_sizes : batch sizes of the batched figures.
+    nthread : threads of the batched plant (default: CPU count).
+    params : parameter set (default: nominal).
+    """
+    import mujoco.batch  # noqa: F401 - the batch module is not imported by ``import mujoco``
+
+    from controllers import make_controller
+
+    from .batch_plant import BatchMujocoPlant
+    from .mujoco_plant import MujocoPlant
+    from .reduced_plant import ReducedPlant
+
+    p = params or nominal_parameters()
+    repeats = repeats or (2 if quick else 3)
+    nthread = nthread or os.cpu_count() or 1
+    dt = p.timestep_s
+    loop_s = 0.005 if quick else 0.2
+    batch_s = 0.002 if quick else 0.05
+    out: dict = {
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                    "mujoco": mujoco.__version__, "numpy": np.__version__, "nthread": nthread,
+                    "load_average_start": os.getloadavg()[0]},
+        "quick": quick, "repeats": repeats, "timestep_s": dt,
+    }
+    bare = bare_physics(p, int(round((0.02 if quick else 0.5) / dt)), repeats)
+    out["bare_physics"] = bare
+    bare_s_per_step = bare["us_per_step"] * 1e-6
+
+    n_loop = int(round(loop_s / dt))
+    out["closed_loop"] = {}
+    for name in controllers:
+        ctrl = make_controller(name, p)
+        entry = {}
+        kinds = {"batch": lambda s: BatchMujocoPlant(p, s.batch_size, nthread=1, tanh="libm"),
+                 "loop": lambda s: MujocoPlant(p, s.batch_size)}
+        walls = _median_times([closed_loop(p, ctrl, f, loop_s) for f in kinds.values()], repeats)
+        for kind, wall in zip(kinds, walls, strict=True):
+            entry[kind] = {"realtime_factor": loop_s / wall, "us_per_step": wall / n_loop * 1e6,
+                           "wall_over_bare": wall / (n_loop * bare_s_per_step)}
+        out["closed_loop"][name] = entry
+
+    ctrl = make_controller("cascaded", p)
+    n_batch = int(round(batch_s / dt))
+    out["batched"] = {}
+    single = None
+    for b in batch_sizes:
+        run = closed_loop(p, ctrl, lambda s, b=b: BatchMujocoPlant(p, s.batch_size, nthread=min(nthread, b)),
+                          batch_s, batch=b)
+        wall, bare_wall = _median_times([run, bare_batch(p, b, n_batch, min(nthread, b))], repeats)
+        rtf = b * batch_s / wall
+        single = rtf if single is None and b == 1 else single
+        out["batched"][str(b)] = {
+            "realtime_factor": rtf, "bare_realtime_factor": b * batch_s / bare_wall,
+            "us_per_sim_step": wall / (n_batch * b) * 1e6,
+            "python_overhead_pct": 100.0 * (wall / bare_wall - 1.0),
+        }
+    for entry in out["batched"].values():
+        entry["throughput_over_single"] = entry["realtime_factor"] / single if single else float("nan")
+
+    def reduced(s):
+        return ReducedPlant(p, s.batch_size, operating_clamp_force_n=10e3)
+
+    wall = _median_time(closed_loop(p, ctrl, reduced, loop_s), repeats)
+    out["reduced"] = {"controller": "cascaded", "realtime_factor": loop_s / wall, "us_per_step": wall / n_loop * 1e6}
+    out["machine"]["load_average_end"] = os.getloadavg()[0]
+    return out
+
+
+def format_table(r: dict) -> str:
+    """The figures as a readable table."""
+    m = r["machine"]
+    lines = [f"ewb-mj bench ({'quick, ' if r['quick'] else ''}median of {r['repeats']}; {m['cpus']} CPUs, "
+             f"mujoco {m['mujoco']}, timestep {r['timestep_s']:g} s; load average {m['load_average_start']:.2f} "
+             f"at start, {m['load_average_end']:.2f} at end)", ""]
+    b = r["bare_physics"]
+    lines.append(f"bare physics: {b['us_per_step']:.2f} us per mj_step  ({b['realtime_factor']:.2f}x real time)")
+    lines += ["", "closed loop, one simulation (step scenario)",
+              f"  {'controller':22s} {'plant':6s} {'x real time':>11s} {'us/step':>9s} {'wall/bare':>10s}"]
+    for name, entry in r["closed_loop"].items():
+        for kind, e in entry.items():
+            lines.append(f"  {name:22s} {kind:6s} {e['realtime_factor']:11.3f} {e['us_per_step']:9.1f} "
+                         f"{e['wall_over_bare']:10.2f}")
+    lines += ["", f"batched (cascaded, {m['nthread']} threads): simulated s per wall s",
+              f"  {'batch':>6s} {'closed loop':>12s} {'bare':>9s} {'us/sim-step':>12s} {'python %':>9s} "
+              f"{'vs 1 sim':>9s}"]
+    for size, e in r["batched"].items():
+        lines.append(f"  {size:>6s} {e['realtime_factor']:12.3f} {e['bare_realtime_factor']:9.3f} "
+                     f"{e['us_per_sim_step']:12.2f} {e['python_overhead_pct']:9.1f} {e['throughput_over_single']:9.2f}")
+    red = r["reduced"]
+    lines += ["", f"reduced plant ({red['controller']}): {red['realtime_factor']:.3f}x real time, "
+                  f"{red['us_per_step']:.1f} us per step"]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,680 @@
+"""Robustness campaigns: a grid of closed-loop runs, batched, resumable, local or on Dask.
+
+A campaign (:class:`CampaignSpec`) is one scenario and one controller run over
+the grid ``direction x --set values x stiffness scale x mu``. Every grid point
+is a *case* with a stable ``case_id`` (its index in that order, mu fastest).
+The stiffness scale multiplies the caliper's stiffness (``caliper_stiffness_n_per_m``,
+``caliper_k1_n_per_m`` and ``caliper_k3_n_per_m3``); ``--set`` sweeps any other
+parameter field. Both perturb the *plant* only: the controller is designed once
+on the campaign's base parameter set, as a real controller would be.
+
+Cases are grouped into batches (:func:`plan_batches`): the multibody plant
+(:class:`ewb_mj.batch_plant.BatchMujocoPlant`) runs members of one direction
+with different mu and different model parameters together (each member gets
+its own model fields); the reduced plant batches over mu only. The plan depends
+only on the campaign, never on what is already done or on the backend, and
+every batch is a pure function of (campaign, batch): a case's row is the same
+whichever backend ran it and whether or not the campaign was interrupted. The
+sensor noise is common to all cases (one seeded stream, the noise of a batch of
+one) and the plant steps each member on its own, so a member's physics does not
+depend on the other members of its batch; the controllers' matrix products
+over the batch axis may differ in the last bits between batch sizes, which is
+why the plan, not the backend or the progress, fixes the batches.
+
+Per case, ``results.csv`` holds the case's parameters, the scenario's summary
+metrics (:func:`ewb_mj.metrics.summarize`; its per-segment list left out), and
+a stability verdict:
+
+* ``bounded``: the run stayed finite, was never reset by MuJoCo, and its clamp
+  force stayed within twice the sensor range;
+* ``lin_margin`` / ``lin_margin_kind`` / ``lin_stable``: the linearised closed
+  loop around the reduced model at the case's mu and stiffness:
+  ``spectral_radius`` of the discrete loop for the state-feedback controllers
+  (:func:`controllers.state_feedback.closed_loop_static_gain`, stable below 1),
+  ``max_pole_real_rad_s`` of the continuous cascade
+  (:func:`controllers.cascaded.closed_loop_poles`, stable below 0), or ``none``
+  where the controller offers no linear model (``hybrid``);
+* ``verdict``: ``stable`` (bounded and not linearly unstable), ``marginal``
+  (bounded, but the linearised loop is unstable) or ``unstable`` (not bounded).
+
+Rows are appended (and flushed) as each batch finishes; at the end the file is
+rewritten sorted by case id, and ``robustness_map.png`` is drawn. A rerun with
+the same output directory reads the rows already there and runs only the
+batches that still miss some.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import io
+import json
+import math
+import os
+import re
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import summarize
+from .params import BrakeParameters, nominal_parameters
+from .scenarios import DIRECTIONS, SCENARIO_NAMES, Scenario, build_scenario
+
+__all__ = [
+    "CampaignSpec",
+    "Case",
+    "parse_range",
+    "parse_set",
+    "make_cases",
+    "plan_batches",
+    "validate",
+    "result_columns",
+    "run_batch",
+    "run_campaign",
+    "read_results",
+    "plot_robustness_map",
+    "BACKENDS",
+    "PLANTS",
+    "STIFFNESS_FIELDS",
+]
+
+BACKENDS = ("local", "dask")
+PLANTS = ("mujoco", "linear")
+#: Fields the stiffness scale multiplies.
+STIFFNESS_FIELDS = ("caliper_stiffness_n_per_m", "caliper_k1_n_per_m", "caliper_k3_n_per_m3")
+#: A run is bounded while its clamp force stays within this many sensor ranges.
+BOUND_SENSOR_RANGES = 2.0
+CASE_COLUMNS = ("case_id", "direction", "mu", "stiffness_scale")
+VERDICT_COLUMNS = ("bounded", "diverged_time_s", "lin_margin", "lin_margin_kind", "lin_stable", "verdict")
+RESULTS_NAME = "results.csv"
+CAMPAIGN_NAME = "campaign.json"
+MAP_NAME = "robustness_map.png"
+
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+
+
+# --- grid ---------------------------------------------------------------------------------
+def parse_range(text: str, name: str = "range") -> tuple[float, ...]:
+    """``START:STOP:COUNT`` (``COUNT`` evenly spaced values, ends included) or one number.
+
+    Raises
+    ------
+    ValueError : bad syntax, a non-finite value, or ``COUNT < 1``.
+    """
+    text = text.strip()
+    if re.fullmatch(_NUMBER, text):
+        value = float(text)
+        if not math.isfinite(value):
+            raise ValueError(f"{name}: must be finite, got {text!r}")
+        return (value,)
+    m = re.fullmatch(rf"({_NUMBER}):({_NUMBER}):([-+]?\d+)", text)
+    if m is None:
+        raise ValueError(f"{name}: expected START:STOP:COUNT or a number, got {text!r}")
+    start, stop, count = float(m.group(1)), float(m.group(2)), int(m.group(3))
+    if count < 1:
+        raise ValueError(f"{name}: COUNT must be >= 1, got {count}")
+    if count == 1:
+        return (start,)
+    # Rounded to 12 significant digits: 0.6, not linspace's 0.6000000000000001.
+    return tuple(float(f"{v:.12g}") for v in np.linspace(start, stop, count))
+
+
+def parse_set(items: Iterable[str]) -> tuple[tuple[str, tuple], ...]:
+    """``NAME=START:STOP:COUNT`` (or ``NAME=VALUE``; text fields: ``NAME=a,b``) per item.
+
+    Raises
+    ------
+    ValueError : bad syntax, an unknown field, a stiffness field (use the stiffness
+        scale), a field given twice, or a non-integer value for an integer field.
+    """
+    types = {f.name: f.type for f in fields(BrakeParameters)}
+    out: dict[str, tuple] = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set {item!r}: expected NAME=START:STOP:COUNT")
+        name, text = (s.strip() for s in item.split("=", 1))
+        if name not in types:
+            raise ValueError(f"--set: unknown parameter field {name!r}")
+        if name in STIFFNESS_FIELDS:
+            raise ValueError(f"--set {name}: swept by --stiffness-scale")
+        if name in out:
+            raise ValueError(f"--set {name}: given twice")
+        if types[name] == "str":
+            values: tuple = tuple(v.strip() for v in text.split(","))
+            if not all(values):
+                raise ValueError(f"--set {name}: expected VALUE[,VALUE...], got {text!r}")
+        else:
+            values = parse_range(text, f"--set {name}")
+            if types[name] == "int":
+                if not all(float(v).is_integer() for v in values):
+                    raise ValueError(f"--set {name}: must be integers, got {text!r}")
+                values = tuple(int(v) for v in values)
+        out[name] = values
+    return tuple(out.items())
+
+
+@dataclass(frozen=True)
+class Case:
+    """One grid point (``sets``: the swept fields' values, in the campaign's order)."""
+
+    case_id: int
+    direction: str
+    mu: float
+    stiffness_scale: float
+    sets: tuple[tuple[str, object], ...] = ()
+
+    def params(self, base: BrakeParameters) -> BrakeParameters:
+        """The plant's parameter set: the base set, stiffness scaled, swept fields set."""
+        changes = {name: getattr(base, name) * self.stiffness_scale for name in STIFFNESS_FIELDS}
+        changes.update(dict(self.sets))
+        return base.replace(**changes)
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """What a campaign runs (everything that decides its results).
+
+    Attributes
+    ----------
+    scenario : scenario name (:data:`ewb_mj.scenarios.SCENARIO_NAMES`), one with a constant mu.
+    controller : controller registry name.
+    mu : friction coefficients.
+    stiffness_scale : caliper stiffness factors.
+    directions : braking directions.
+    sets : swept parameter fields, ``((name, values), ...)``.
+    plant : ``"mujoco"`` or ``"linear"``.
+    duration_s : scenario duration override, s (None: the scenario's).
+    demand_n : scenario demand override, N (None: the scenario's).
+    seed : sensor noise seed (common to all cases).
+    base_params : the base parameter set, as :meth:`BrakeParameters.to_dict` gives it (None: nominal).
+    batch_size : most cases per batch.
+    """
+
+    scenario: str
+    controller: str
+    mu: tuple[float, ...]
+    stiffness_scale: tuple[float, ...] = (1.0,)
+    directions: tuple[str, ...] = ("forward",)
+    sets: tuple[tuple[str, tuple], ...] = ()
+    plant: str = "mujoco"
+    duration_s: float | None = None
+    demand_n: float | None = None
+    seed: int = 0
+    base_params: dict | None = field(default=None, compare=False)
+    batch_size: int = 128
+
+    def base(self) -> BrakeParameters:
+        """The base parameter set (controller design, and the plant before perturbation)."""
+        if self.base_params is None:
+            return nominal_parameters()
+        names = {f.name for f in fields(BrakeParameters)}
+        return nominal_parameters().replace(**{k: v for k, v in self.base_params.items() if k in names})
+
+    def identity(self) -> dict:
+        """What must match for a rerun to resume this campaign (batch size excluded)."""
+        d = asdict(self)
+        d.pop("batch_size")
+        d["sets"] = [[n, list(v)] for n, v in self.sets]
+        d["base_params"] = self.base().to_dict() if hasattr(self.base(), "to_dict") else None
+        return json.loads(json.dumps(d))
+
+    def scenario_for(self, direction: str, params: BrakeParameters, mus: Sequence[float]) -> Scenario:
+        """The scenario of one batch: the campaign's, in ``direction``, one mu per member."""
+        s = build_scenario(self.scenario, params, mu=float(mus[0]), direction=direction,
+                           demand_n=self.demand_n, duration_s=self.duration_s)
+        return replace(s, batch_mu=tuple(float(m) for m in mus))
+
+
+def make_cases(spec: CampaignSpec) -> list[Case]:
+    """Every grid point, in case-id order (direction, swept fields, stiffness, mu; mu fastest)."""
+    grids: list[list[tuple[str, object]]] = [[]]
+    for name, values in spec.sets:
+        grids = [g + [(name, v)] for g in grids for v in values]
+    out = []
+    for direction in spec.directions:
+        for g in grids:
+            for s in spec.stiffness_scale:
+                for mu in spec.mu:
+                    out.append(Case(len(out), direction, float(mu), float(s), tuple(g)))
+    return out
+
+
+def _group_key(spec: CampaignSpec, case: Case, params: BrakeParameters) -> tuple:
+    if spec.plant == "linear":
+        return (case.direction, case.stiffness_scale, case.sets)
+    from .batch_plant import batch_key
+
+    # The scenario reads the bench speed and the wheel radius: members share them.
+    return (case.direction, batch_key(params), params.bench_disc_speed_rad_s, params.wheel_radius_m)
+
+
+def plan_batches(spec: CampaignSpec, cases: Sequence[Case] | None = None) -> list[tuple[int, ...]]:
+    """Case ids of each batch, a deterministic function of the campaign."""
+    cases = make_cases(spec) if cases is None else cases
+    base = spec.base()
+    groups: dict[tuple, list[int]] = {}
+    for c in cases:
+        groups.setdefault(_group_key(spec, c, c.params(base)), []).append(c.case_id)
+    out = []
+    for ids in groups.values():
+        for i in range(0, len(ids), spec.batch_size):
+            out.append(tuple(ids[i : i + spec.batch_size]))
+    return sorted(out)
+
+
+def validate(spec: CampaignSpec) -> None:
+    """Check a campaign before anything runs; ValueError naming the first problem."""
+    from controllers import CONTROLLER_NAMES
+
+    if spec.scenario not in SCENARIO_NAMES:
+        raise ValueError(f"--scenario: unknown scenario {spec.scenario!r}; known: {', '.join(SCENARIO_NAMES)}")
+    if spec.controller not in CONTROLLER_NAMES:
+        raise ValueError(f"--controller: unknown controller {spec.controller!r}; known: {', '.join(CONTROLLER_NAMES)}")
+    if spec.plant not in PLANTS:
+        raise ValueError(f"--plant: must be one of {', '.join(PLANTS)}, got {spec.plant!r}")
+    if not spec.directions or any(d not in DIRECTIONS for d in spec.directions):
+        raise ValueError(f"--direction: must be forward, backward or both, got {spec.directions!r}")
+    if not spec.mu or any(not (0.0 <= m <= 1.5) for m in spec.mu):
+        raise ValueError(f"--mu: every value must be in [0, 1.5], got {list(spec.mu)}")
+    if not spec.stiffness_scale or any(not s > 0 for s in spec.stiffness_scale):
+        raise ValueError(f"--stiffness-scale: every value must be > 0, got {list(spec.stiffness_scale)}")
+    if spec.duration_s is not None and not (0 < spec.duration_s <= 60):
+        raise ValueError(f"--duration: must be in (0, 60] s, got {spec.duration_s:g}")
+    if spec.batch_size < 1:
+        raise ValueError(f"--batch-size: must be >= 1, got {spec.batch_size}")
+    if spec.seed < 0:
+        raise ValueError(f"--seed: must be >= 0, got {spec.seed}")
+    base = spec.base()
+    s = build_scenario(spec.scenario, base, direction=spec.directions[0], demand_n=spec.demand_n,
+                       duration_s=spec.duration_s)
+    if s.batch_mu is not None or len(set(s.mu.values)) > 1:
+        raise ValueError(f"--scenario {spec.scenario}: sets its own mu; sweep mu on a constant-mu scenario")
+    seen: set = set()
+    for case in make_cases(spec):
+        key = (case.stiffness_scale, case.sets)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            case.params(base)
+        except ValueError as exc:
+            raise ValueError(f"case {case.case_id} ({_describe(case)}): {exc}") from None
+
+
+def _describe(case: Case) -> str:
+    parts = [f"stiffness scale {case.stiffness_scale:g}"] + [f"{n}={v}" for n, v in case.sets]
+    return ", ".join(parts)
+
+
+# --- one batch ----------------------------------------------------------------------------
+def _metric_names(scenario: Scenario) -> list[str]:
+    """The scalar metrics :func:`summarize` gives for a scenario, in its order."""
+    t = np.linspace(1e-4, scenario.duration_s, 16)
+    z = np.zeros_like(t)
+    series = {"t_s": t, "clamp_force_n": z, "demand_n": z, "battery_current_a": z, "motor_current_a": z,
+              "motor_power_w": z, "diagnosis_flag": z.astype(bool), "motor_speed_rad_s": z,
+              "wedge_position_m": z, "disc_speed_rad_s": z, "mu": z}
+    out = summarize(series, scenario)
+    return [k for k, v in out.items() if k not in ("segments", "scenario")]
+
+
+def result_columns(spec: CampaignSpec) -> list[str]:
+    """The header of ``results.csv``."""
+    s = spec.scenario_for(spec.directions[0], spec.base(), spec.mu[:1])
+    return list(CASE_COLUMNS) + [n for n, _ in spec.sets] + _metric_names(s) + list(VERDICT_COLUMNS)
+
+
+def linear_margin(controller, params: BrakeParameters, mu: float, direction: str,
+                  force_n: float) -> tuple[float, str, bool | None]:
+    """Stability margin of the linearised closed loop: ``(value, kind, stable)``; see the module docstring."""
+    try:
+        designs = getattr(controller, "designs", None)
+        if designs is not None:
+            design = designs[1 if direction == "forward" else -1]
+            if getattr(design, "input_kind", "voltage") != "voltage":
+                return math.nan, "none", None
+            from controllers.state_feedback import closed_loop_static_gain
+
+            rho = float(closed_loop_static_gain(params, design, [mu], force_n)[0, 1])
+            return rho, "spectral_radius", bool(rho < 1.0)
+        if getattr(controller, "name", "") == "cascaded":
+            from controllers.cascaded import closed_loop_poles
+
+            poles = closed_loop_poles(params, mu, direction, force_n, getattr(controller, "options", None))
+            top = float(np.max(poles.real))
+            return top, "max_pole_real_rad_s", bool(top < 0.0)
+    except (np.linalg.LinAlgError, ValueError):
+        return math.nan, "failed", None
+    return math.nan, "none", None
+
+
+def _operating_force(scenario: Scenario) -> float:
+    if scenario.step_time_s is not None and scenario.step_to_n > 0:
+        return float(scenario.step_to_n)
+    return float(max(max(scenario.demand_n.values), 1e3))
+
+
+def make_controller_for(spec: CampaignSpec):
+    """The campaign's controller, designed on its base parameter set."""
+    from controllers import make_controller
+
+    return make_controller(spec.controller, spec.base())
+
+
+def run_batch(spec: CampaignSpec, case_ids: Sequence[int], controller=None, nthread: int | None = None,
+              progress: Callable[[int, int], None] | None = None) -> list[dict]:
+    """Run one batch of cases; return their rows (dicts keyed by :func:`result_columns`).
+
+    Parameters
+    ----------
+    spec : the campaign.
+    case_ids : the batch (one entry of :func:`plan_batches`).
+    controller : a controller built by :func:`make_controller_for` (copied, never
+        changed), or None to build one.
+    nthread : threads of the batched multibody plant (results do not depend on it).
+    progress : ``progress(done_steps, total_steps)``, from the runner.
+    """
+    from .plant import ForceSensor
+    from .runner import run_closed_loop
+
+    all_cases = make_cases(spec)
+    cases = [all_cases[i] for i in case_ids]
+    base = spec.base()
+    member_params = [c.params(base) for c in cases]
+    direction = cases[0].direction
+    scenario = spec.scenario_for(direction, member_params[0], [c.mu for c in cases])
+    ctrl = copy.deepcopy(controller if controller is not None else make_controller_for(spec))
+    if spec.plant == "mujoco":
+        from .batch_plant import BatchMujocoPlant
+
+        plant = BatchMujocoPlant(member_params[0], batch_size=len(cases), disc_mode=scenario.disc_mode,
+                                 seed=spec.seed, nthread=nthread, member_params=member_params,
+                                 common_noise=True, on_diverge="freeze")
+    else:
+        from .runner import make_plant
+
+        plant = make_plant("linear", member_params[0], scenario, seed=spec.seed)
+        plant.sensors = ForceSensor(member_params[0], 1, spec.seed)  # common noise, as the batched plant
+    with np.errstate(all="ignore"):
+        series = run_closed_loop(plant, ctrl, scenario, mu_resolution=0.0, progress=progress)
+    diverged = np.asarray(getattr(plant, "diverged", np.zeros(len(cases), dtype=bool)))
+    diverged_t = np.asarray(getattr(plant, "diverged_time_s", np.full(len(cases), np.nan)))
+    force_n = _operating_force(scenario)
+    rows = []
+    for b, (case, params) in enumerate(zip(cases, member_params, strict=True)):
+        member = {k: (v[:, b] if k != "t_s" and np.ndim(v) == 2 else v) for k, v in series.items()}
+        with np.errstate(all="ignore"):
+            metrics = summarize(member, scenario, params.supply_voltage_v)
+        metrics.pop("segments", None)
+        metrics.pop("scenario", None)
+        force = member["clamp_force_n"]
+        finite = all(np.all(np.isfinite(member[k])) for k in ("clamp_force_n", "motor_current_a",
+                                                                 "wedge_position_m", "motor_speed_rad_s"))
+        bounded = bool(finite and not diverged[b]
+                       and np.max(np.abs(force)) <= BOUND_SENSOR_RANGES * params.force_sensor_range_n)
+        margin, kind, lin_stable = linear_margin(ctrl, params, case.mu, direction, force_n)
+        verdict = "unstable" if not bounded else ("marginal" if lin_stable is False else "stable")
+        row = {"case_id": case.case_id, "direction": direction, "mu": case.mu,
+               "stiffness_scale": case.stiffness_scale, **dict(case.sets), **metrics,
+               "bounded": bounded, "diverged_time_s": float(diverged_t[b]), "lin_margin": margin,
+               "lin_margin_kind": kind, "lin_stable": lin_stable, "verdict": verdict}
+        rows.append(row)
+    return rows
+
+
+# --- results file ---------------------------------------------------------------------------
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    return str(value)
+
+
+def _line(row: dict, columns: Sequence[str]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow([_cell(row.get(c)) for c in columns])
+    return buf.getvalue()
+
+
+def read_results(path: Path) -> tuple[list[str], list[list[str]]]:
+    """Header and complete rows of a ``results.csv`` (a torn last line is dropped)."""
+    path = Path(path)
+    if not path.exists():
+        return [], []
+    text = path.read_text()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows:
+        return [], []
+    header, body = rows[0], rows[1:]
+    return header, [r for r in body if len(r) == len(header)]
+
+
+class _ResultsFile:
+    """``results.csv``: rows appended and flushed as batches finish; sorted rewrite at the end."""
+
+    def __init__(self, path: Path, columns: list[str]) -> None:
+        from .commands.common import write_atomic
+
+        self.path = Path(path)
+        self.columns = columns
+        self._write_atomic = write_atomic
+        header, body = read_results(self.path)
+        if header and header != columns:
+            raise ValueError(f"{self.path}: written by a campaign with other columns; use a new --out")
+        self.rows: dict[int, list[str]] = {}
+        for r in body:
+            self.rows.setdefault(int(r[0]), r)
+        # Rewrite what was there (drops a torn last line, duplicates), then append.
+        self._rewrite(sort=False)
+
+    def _text(self, sort: bool) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(self.columns)
+        ids = sorted(self.rows) if sort else list(self.rows)
+        for i in ids:
+            w.writerow(self.rows[i])
+        return buf.getvalue()
+
+    def _rewrite(self, sort: bool) -> None:
+        self._write_atomic(self.path, self._text(sort))
+
+    @property
+    def done(self) -> set[int]:
+        return set(self.rows)
+
+    def append(self, rows: Iterable[dict]) -> int:
+        new = [r for r in rows if int(r["case_id"]) not in self.rows]
+        if not new:
+            return 0
+        text = "".join(_line(r, self.columns) for r in new)
+        with open(self.path, "a") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        for r in new:
+            self.rows[int(r["case_id"])] = next(csv.reader([_line(r, self.columns)]))
+        return len(new)
+
+    def finish(self) -> None:
+        self._rewrite(sort=True)
+
+
+# --- campaign -------------------------------------------------------------------------------
+def _check_campaign_file(out_dir: Path, spec: CampaignSpec) -> None:
+    from .commands.common import write_atomic
+
+    path = out_dir / CAMPAIGN_NAME
+    ident = spec.identity()
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            old = None
+        if old != ident:
+            raise ValueError(f"{out_dir}: holds a different campaign ({CAMPAIGN_NAME}); use a new --out")
+        return
+    write_atomic(path, json.dumps(ident, indent=2) + "\n")
+
+
+def run_campaign(spec: CampaignSpec, out_dir: Path, *, backend: str = "local", workers: int | None = None,
+                 scheduler: str | None = None, progress: bool = True, metric: str = "t95_s") -> dict:
+    """Run (or resume) a campaign into ``out_dir``; return a summary.
+
+    Parameters
+    ----------
+    spec : the campaign (validated with :func:`validate` first).
+    out_dir : output directory (``results.csv``, ``campaign.json``, ``robustness_map.png``).
+    backend : ``"local"`` (batched multibody plant on this machine's cores) or ``"dask"``.
+    workers : local: threads of each batch; dask: workers of the LocalCluster (default: CPU count).
+    scheduler : dask: address of an existing scheduler (no LocalCluster is started).
+    progress : show a tqdm progress bar (on a terminal).
+    metric : column drawn in the robustness map.
+
+    Returns
+    -------
+    dict
+        ``cases``, ``ran`` (cases run now), ``skipped`` (already in results.csv), ``batches``, ``files``.
+    """
+    from tqdm import tqdm
+
+    if backend not in BACKENDS:
+        raise ValueError(f"--backend: must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    columns = result_columns(spec)
+    if metric not in columns:
+        raise ValueError(f"--metric: unknown column {metric!r}")
+    _check_campaign_file(out_dir, spec)
+    results = _ResultsFile(out_dir / RESULTS_NAME, columns)
+    cases = make_cases(spec)
+    batches = plan_batches(spec, cases)
+    todo = [b for b in batches if not set(b) <= results.done]
+    n_todo = sum(len(set(b) - results.done) for b in todo)
+    skipped = len(cases) - n_todo
+    workers = workers or os.cpu_count() or 1
+    bar = tqdm(total=len(cases), initial=skipped, unit="case", desc=f"sweep {spec.scenario}",
+               disable=None if progress else True, dynamic_ncols=True)
+    ran = 0
+    try:
+        if todo:
+            if backend == "local":
+                ran = _run_local(spec, todo, results, bar, workers)
+            else:
+                ran = _run_dask(spec, todo, results, bar, workers, scheduler)
+    finally:
+        bar.close()
+    results.finish()
+    from .commands.common import write_atomic
+
+    write_atomic(out_dir / MAP_NAME, plot_robustness_map(columns, [results.rows[i] for i in sorted(results.rows)],
+                                                         spec, metric))
+    return {"cases": len(cases), "ran": ran, "skipped": skipped, "batches": len(todo),
+            "files": [str(out_dir / n) for n in (RESULTS_NAME, CAMPAIGN_NAME, MAP_NAME)]}
+
+
+def _run_local(spec: CampaignSpec, todo: list[tuple[int, ...]], results: _ResultsFile, bar, nthread: int) -> int:
+    controller = make_controller_for(spec)
+    ran = 0
+    for batch in todo:
+        start = bar.n
+        n_new = len(set(batch) - results.done)
+
+        def progress(done: int, total: int, start=start, n_new=n_new) -> None:
+            bar.n = start + n_new * done / total
+            bar.refresh()
+
+        rows = run_batch(spec, batch, controller=controller, nthread=nthread, progress=progress)
+        ran += results.append(rows)
+        bar.n = start + n_new
+        bar.refresh()
+    return ran
+
+
+def _run_dask(spec: CampaignSpec, todo: list[tuple[int, ...]], results: _ResultsFile, bar, workers: int,
+              scheduler: str | None) -> int:
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    ran = 0
+    try:
+        controller = client.scatter(make_controller_for(spec), broadcast=True)
+        futures = [client.submit(run_batch, spec, batch, controller, 1, pure=False) for batch in todo]
+        for fut in as_completed(futures):
+            rows = fut.result()
+            n = results.append(rows)
+            ran += n
+            bar.update(n)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return ran
+
+
+# --- map ---------------------------------------------------------------------------------------
+def plot_robustness_map(columns: list[str], rows: list[list[str]], spec: CampaignSpec, metric: str) -> bytes:
+    """PNG of ``metric`` against mu and stiffness scale, one panel per direction.
+
+    Where other fields are swept, a cell shows the worst (largest) value over them;
+    unstable cases are crossed out, marginal ones circled.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    col = {c: i for i, c in enumerate(columns)}
+    mus, scales = sorted(set(spec.mu)), sorted(set(spec.stiffness_scale))
+    fig, axes = plt.subplots(1, len(spec.directions), figsize=(5.2 * len(spec.directions), 4.2), squeeze=False)
+    for ax, direction in zip(axes[0], spec.directions, strict=True):
+        grid = np.full((len(scales), len(mus)), np.nan)
+        worst = np.zeros((len(scales), len(mus)), dtype=int)  # 0 stable, 1 marginal, 2 unstable
+        for r in rows:
+            if r[col["direction"]] != direction:
+                continue
+            i = scales.index(float(r[col["stiffness_scale"]]))
+            j = mus.index(float(r[col["mu"]]))
+            try:
+                v = float(r[col[metric]])
+            except ValueError:
+                v = math.nan
+            if math.isfinite(v):
+                grid[i, j] = v if not math.isfinite(grid[i, j]) else max(grid[i, j], v)
+            worst[i, j] = max(worst[i, j], {"stable": 0, "marginal": 1, "unstable": 2}.get(r[col["verdict"]], 0))
+        def edges(v: list[float]) -> np.ndarray:
+            a = np.asarray(v, dtype=float)
+            if a.size == 1:
+                return np.array([a[0] - 0.05 * max(abs(a[0]), 1.0), a[0] + 0.05 * max(abs(a[0]), 1.0)])
+            mid = 0.5 * (a[1:] + a[:-1])
+            return np.concatenate([[a[0] - (mid[0] - a[0])], mid, [a[-1] + (a[-1] - mid[-1])]])
+
+        mesh = ax.pcolormesh(edges(mus), edges(scales), np.ma.masked_invalid(grid), shading="flat", cmap="viridis")
+        fig.colorbar(mesh, ax=ax, label=metric)
+        for i, s in enumerate(scales):
+            for j, m in enumerate(mus):
+                if worst[i, j] == 2:
+                    ax.plot(m, s, "x", color="red", ms=7, mew=2)
+                elif worst[i, j] == 1:
+                    ax.plot(m, s, "o", mfc="none", color="orange", ms=7)
+        ax.set_xlabel("friction coefficient mu")
+        ax.set_ylabel("caliper stiffness scale")
+        ax.set_title(f"{spec.controller}, {spec.scenario}, {direction}")
+    fig.suptitle(f"{metric} (x: unstable, o: linearised loop unstable)", fontsize=9)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
