@@ -85,9 +85,11 @@ class BrakeParameters:
     pad_slip_regularisation_m_s: float = _f(1.0e-3, "slip speed of the tanh-regularised Coulomb law at the pads")
     # --- sensors -----------------------------------------------------------------
     force_sensor_range_n: float = _f(90e3, "clamp-force sensor range (Hall sensor on the caliper deflection)")
-    force_sensor_bits: int = field(default=10, metadata={"doc": "clamp-force sensor resolution, bits", "positive": True})
+    force_sensor_bits: int = field(default=10, metadata={"doc": "clamp-force sensor resolution, bits",
+                                                         "positive": True})
     force_sensor_noise_std_n: float = _f(100.0, "clamp-force sensor noise, 1 sigma (0.1 % of range)", nonneg=True)
-    encoder_counts_per_rev: int = field(default=4096, metadata={"doc": "motor angle encoder counts (assumed)", "positive": True})
+    encoder_counts_per_rev: int = field(default=4096, metadata={"doc": "motor angle encoder counts (assumed)",
+                                                                "positive": True})
     current_sensor_noise_std_a: float = _f(0.02, "motor current sensor noise, 1 sigma (assumed)", nonneg=True)
     wheel_speed_threshold_rad_s: float = _f(
         0.5, "slowest wheel speed whose direction the wheel-speed sensor reports; below it: standstill (assumed)")

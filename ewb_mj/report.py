@@ -58,7 +58,8 @@ def summarise(results: list[dict]) -> dict:
     # same controller and direction.
     losses = []
     baselines = {(r["controller"], r["direction"]): r for r in nonlin if r["effect"].startswith("baseline")}
-    fwd_base = {r["controller"]: r for r in nonlin if r["effect"].startswith("baseline") and r["direction"] == "forward"}
+    fwd_base = {r["controller"]: r for r in nonlin
+                if r["effect"].startswith("baseline") and r["direction"] == "forward"}
     for r in nonlin:
         if r["effect"].startswith("baseline"):
             continue
@@ -228,7 +229,7 @@ def write_report(results: list[dict], out: Path, config_name: str, recording: st
     out = Path(out)
     (out / "timeseries").mkdir(parents=True, exist_ok=True)
     series_files = []
-    for i, r in enumerate(results):
+    for r in results:
         if "_csv" in r:
             for plant, text in r["_csv"].items():
                 name = (f"{r['controller']}_{r['scenario']}_{r['direction']}_mu{r['mu']:g}_"

@@ -15,6 +15,7 @@ The analytic references come from the reduced model's static balance
 from __future__ import annotations
 
 import math
+
 import mujoco
 import numpy as np
 
