@@ -41,7 +41,11 @@ class HybridController(StateFeedbackController):
     def __init__(self, params: BrakeParameters, base_period_s: float = 1e-4, *, sample_time_s: float = 1e-3,
                  current_bandwidth_rad_s: float = 3000.0, current_limit_a: float = 80.0,
                  design_options: dict | None = None, **options) -> None:
-        opts = {"input_kind": "current", "voltage_scale_v": 80.0, "current_bandwidth_rad_s": current_bandwidth_rad_s}
+        # Softer force weighting and a smaller wedge process noise than the full
+        # state feedback: at 1 kHz the current demand would otherwise carry the
+        # force sensor's noise (about 100 W of noise power at mu = 0.4).
+        opts = {"input_kind": "current", "voltage_scale_v": 80.0, "current_bandwidth_rad_s": current_bandwidth_rad_s,
+                "force_error_scale_n": 100.0, "wedge_disturbance_n": 100.0}
         opts.update(design_options or {})
         self.current_loop = CurrentLoop(params, base_period_s, current_bandwidth_rad_s)
         super().__init__(params, base_period_s, sample_time_s=sample_time_s, outer_pi=True,
