@@ -67,13 +67,15 @@ SHARED_FIELDS = (
 TANH_MODES = ("numpy", "libm")
 #: Largest batch whose friction laws run as Python scalars (``tanh="libm"``).
 SCALAR_MAX = 4
-#: ``raise``: a non-finite state raises :class:`SimulationDiverged` (as MujocoPlant);
+#: ``raise``: a diverged simulation raises :class:`SimulationDiverged` (as MujocoPlant);
 #: ``freeze``: the diverged simulations stop where they were and are flagged in ``diverged``.
 DIVERGE_MODES = ("raise", "freeze")
 
 # MuJoCo warnings after which a simulation's state is no longer the physics (it was reset).
-_BAD_WARNINGS = [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
-                 int(mujoco.mjtWarning.mjWARN_BADQVEL)]
+#: Clamp force beyond which a simulation counts as diverged, in sensor ranges (as MujocoPlant).
+FORCE_LIMIT_FACTOR = 3.0
+#: Simulated time between the clamp-force checks, s.
+CHECK_INTERVAL_S = 0.01
 
 
 def batch_key(p: BrakeParameters) -> tuple:
@@ -151,9 +153,11 @@ class BatchMujocoPlant(BrakePlant):
         so that a member's run does not depend on the batch it is in (it equals a
         batch of one with the same seed); False: independent noise per member,
         as MujocoPlant.
-    on_diverge : ``"raise"`` (as MujocoPlant) or ``"freeze"``: a simulation whose state
-        turns non-finite, or which MuJoCo had to reset (bad qacc/qpos/qvel warning),
-        stops stepping and is flagged in :attr:`diverged` (time in :attr:`diverged_time_s`).
+    on_diverge : ``"raise"`` (as MujocoPlant) or ``"freeze"``: a simulation that diverged
+        (a MuJoCo warning, a non-finite state or a clamp force beyond its bound; see
+        :meth:`_check_divergence`) stops stepping and is flagged in :attr:`diverged`
+        (time in :attr:`diverged_time_s`). The contact-penetration check of MujocoPlant
+        is not made (contacts are not among the batch's bound fields).
     """
 
     def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
@@ -271,6 +275,8 @@ class BatchMujocoPlant(BrakePlant):
         self._k3 = col(lambda p: p.caliper_k3_n_per_m3)
         self._key = m.keyframe("released").id
 
+        self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
+        self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
         self.pad_friction_n = np.zeros((b, 2))
         self.pad_normal_n = np.zeros((b, 2))
         self.diverged = np.zeros(b, dtype=bool)
@@ -300,7 +306,8 @@ class BatchMujocoPlant(BrakePlant):
         self.diverged = np.zeros(self.batch_size, dtype=bool)
         self.diverged_time_s = np.full(self.batch_size, np.nan)
         self._alive: np.ndarray | None = None  # ids still stepping (None: all)
-        self._warn_base = self._bad_warning_counts()
+        self._warn_base = self._warning_counts()
+        self._steps = 0
         return self.measure()
 
     def set_disc_speed(self, speed_rad_s: np.ndarray | float) -> None:
@@ -319,7 +326,7 @@ class BatchMujocoPlant(BrakePlant):
         else:
             self._advance_vector(motor_voltage_v)
         self.pad_normal_n = self._sensordata[:, self._touch].copy()
-        self._check_finite()
+        self._check_divergence()
 
     def _advance_scalar(self, motor_voltage_v: np.ndarray) -> None:
         """MujocoPlant's loop over simulations, on the batch's bound arrays (small batches)."""
@@ -395,20 +402,38 @@ class BatchMujocoPlant(BrakePlant):
                     f"simulation {int(exc.ids[0])} failed at t = {self.time_s:.6f} s: {exc}") from exc
             self._freeze(np.isin(np.arange(self.batch_size), exc.ids))
 
-    def _bad_warning_counts(self) -> np.ndarray:
+    def _warning_counts(self) -> np.ndarray:
+        """MuJoCo's warning counters summed per simulation, (B,)."""
         # warning: (B, mjNWARNING, 2) of (lastinfo, number)
-        return self._warning[:, _BAD_WARNINGS, 1].sum(axis=1)
+        return self._warning[:, :, 1].sum(axis=1)
 
-    def _check_finite(self) -> None:
-        if np.isfinite(self._state).all() and self.on_diverge == "raise":
+    def _check_divergence(self) -> None:
+        """Flag simulations that diverged: every control period a MuJoCo warning (MuJoCo
+        resets a simulation whose acceleration, position or velocity turns bad and only
+        counts a warning) or a non-finite state; every :data:`CHECK_INTERVAL_S` a clamp
+        force beyond :data:`FORCE_LIMIT_FACTOR` sensor ranges. ``on_diverge="raise"``
+        raises :class:`~ewb_mj.mujoco_plant.SimulationDiverged`; ``"freeze"`` stops them.
+        """
+        self._steps += 1
+        warned = self._warning_counts() != self._warn_base
+        finite = np.isfinite(self._state).all(axis=1)
+        bad = warned | ~finite
+        what = np.where(warned, "MuJoCo warning (the solver reset the state)", "non-finite state")
+        if self._steps % self._check_every == 0:
+            force = self.clamp_force_n
+            over = ~(np.abs(force) <= self._force_limit_n) & ~bad
+            what = np.where(over, "clamp force beyond its bound", what)
+            bad |= over
+        bad &= ~self.diverged
+        if not np.any(bad):
             return
-        bad = ~np.isfinite(self._state).all(axis=1)
         if self.on_diverge == "raise":
             b = int(np.flatnonzero(bad)[0])
-            raise SimulationDiverged(
-                f"simulation {b} diverged at t = {self.time_s:.6f} s (non-finite state); reduce timestep_s"
-            )
-        bad |= self._bad_warning_counts() > self._warn_base
+            t = self.time_s + self.control_period_s
+            exc = SimulationDiverged(f"simulation {b} diverged at t = {t:.4f} s: {what[b]}; reduce timestep_s "
+                                     "or check the stiffness and mass fields")
+            exc.time_s, exc.what = t, str(what[b])
+            raise exc
         self._freeze(bad)
 
     def _freeze(self, bad: np.ndarray) -> None:

@@ -53,7 +53,7 @@ import math
 import os
 import re
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -202,7 +202,7 @@ class CampaignSpec:
     duration_s: float | None = None
     demand_n: float | None = None
     seed: int = 0
-    base_params: dict | None = field(default=None, compare=False)
+    base_params: dict | None = None
     batch_size: int = 128
 
     def base(self) -> BrakeParameters:
@@ -217,7 +217,7 @@ class CampaignSpec:
         d = asdict(self)
         d.pop("batch_size")
         d["sets"] = [[n, list(v)] for n, v in self.sets]
-        d["base_params"] = self.base().to_dict() if hasattr(self.base(), "to_dict") else None
+        d["base_params"] = self.base().to_dict()
         return json.loads(json.dumps(d))
 
     def scenario_for(self, direction: str, params: BrakeParameters, mus: Sequence[float]) -> Scenario:
