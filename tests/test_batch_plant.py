@@ -119,3 +119,14 @@ def test_freeze_flags_a_diverged_member(params, tmp_path, monkeypatch):
             plant.step(0.0)
     assert plant.diverged.tolist() == [True, False]
     assert np.isfinite(plant.diverged_time_s[0]) and np.isnan(plant.diverged_time_s[1])
+
+
+def test_raise_on_a_diverged_member(params, tmp_path, monkeypatch):
+    from ewb_mj.mujoco_plant import SimulationDiverged
+
+    monkeypatch.chdir(tmp_path)
+    plant = BatchMujocoPlant(params, 2)
+    plant.step(0.0)
+    plant._qvel[1, :] = 1e300
+    with np.errstate(all="ignore"), pytest.raises(SimulationDiverged, match="simulation 1 diverged"):
+        plant.step(0.0)
