@@ -16,7 +16,7 @@ run: $(BIN)/ewb-mj
 	$(BIN)/ewb-mj validate --quick --out $(OUT)/validation
 
 test: $(BIN)/ewb-mj
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadfile
 
 lint: $(BIN)/ewb-mj
 	$(BIN)/ruff check .
