@@ -307,6 +307,7 @@ class BatchMujocoPlant(BrakePlant):
         self.diverged_time_s = np.full(self.batch_size, np.nan)
         self._alive: np.ndarray | None = None  # ids still stepping (None: all)
         self._warn_base = self._warning_counts()
+        self._warn_total = int(self._warning.sum())
         self._steps = 0
         return self.measure()
 
@@ -382,9 +383,13 @@ class BatchMujocoPlant(BrakePlant):
             th = tanh(-v_t / v_reg)
             muf = mu * filt
             c = muf * (1.0 - th * th) / v_reg
-            bias[:, fric_act, 2] = -c
-            ctrl[:, fric_act] = muf * th + c * v_t
-            friction[:] = muf * th
+            np.multiply(muf, th, out=friction)
+            if isinstance(fric_act, slice):  # write through the views
+                np.negative(c, out=bias[:, fric_act, 2])
+                np.add(friction, c * v_t, out=ctrl[:, fric_act])
+            else:
+                bias[:, fric_act, 2] = -c
+                ctrl[:, fric_act] = friction + c * v_t
             if self._use_efficiency:
                 f_ax = self._k_ax * tlen[:, screw] + self._d_ax * tvel[:, screw]
                 omega = qvel[:, sdof]
@@ -415,11 +420,14 @@ class BatchMujocoPlant(BrakePlant):
         raises :class:`~ewb_mj.mujoco_plant.SimulationDiverged`; ``"freeze"`` stops them.
         """
         self._steps += 1
+        full = self._steps % self._check_every == 0
+        if not full and self._warning.sum() == self._warn_total and np.isfinite(self._state).all():
+            return  # the common case, in three reductions
         warned = self._warning_counts() != self._warn_base
         finite = np.isfinite(self._state).all(axis=1)
         bad = warned | ~finite
         what = np.where(warned, "MuJoCo warning (the solver reset the state)", "non-finite state")
-        if self._steps % self._check_every == 0:
+        if full:
             force = self.clamp_force_n
             over = ~(np.abs(force) <= self._force_limit_n) & ~bad
             what = np.where(over, "clamp force beyond its bound", what)
@@ -427,6 +435,7 @@ class BatchMujocoPlant(BrakePlant):
         bad &= ~self.diverged
         if not np.any(bad):
             return
+        self._warn_total = int(self._warning.sum())  # frozen members keep their counts
         if self.on_diverge == "raise":
             b = int(np.flatnonzero(bad)[0])
             t = self.time_s + self.control_period_s

@@ -580,21 +580,48 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, *, backend: str = "local", w
             "files": [str(out_dir / n) for n in (RESULTS_NAME, CAMPAIGN_NAME, MAP_NAME)]}
 
 
-def _run_local(spec: CampaignSpec, todo: list[tuple[int, ...]], results: _ResultsFile, bar, nthread: int) -> int:
+def _run_local(spec: CampaignSpec, todo: list[tuple[int, ...]], results: _ResultsFile, bar, workers: int) -> int:
+    """Run the batches on this machine: up to ``workers`` batches at once, each in a thread.
+
+    ``Batch.step`` releases the GIL, so one batch's physics runs while another's
+    controller and bookkeeping run in Python; with fewer batches than workers, each
+    batch steps on several threads instead. Rows are written by this (the calling) thread.
+    """
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
     controller = make_controller_for(spec)
+    concurrent = max(1, min(workers, len(todo)))
+    nthread = max(1, workers // concurrent)
+    share = {i: len(set(b) - results.done) for i, b in enumerate(todo)}
+    done_frac = dict.fromkeys(share, 0.0)  # written by the workers' progress callbacks
+    base = bar.n
+
+    def job(i: int) -> list[dict]:
+        def progress(done: int, total: int) -> None:
+            done_frac[i] = done / total
+
+        return run_batch(spec, todo[i], controller=controller, nthread=nthread, progress=progress)
+
     ran = 0
-    for batch in todo:
-        start = bar.n
-        n_new = len(set(batch) - results.done)
-
-        def progress(done: int, total: int, start=start, n_new=n_new) -> None:
-            bar.n = start + n_new * done / total
-            bar.refresh()
-
-        rows = run_batch(spec, batch, controller=controller, nthread=nthread, progress=progress)
-        ran += results.append(rows)
-        bar.n = start + n_new
-        bar.refresh()
+    with ThreadPoolExecutor(max_workers=concurrent) as pool:
+        pending = {pool.submit(job, i): i for i in range(len(todo))}
+        try:
+            while pending:
+                finished, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    i = pending.pop(fut)
+                    ran += results.append(fut.result())
+                    done_frac[i] = 1.0
+                bar.n = base + sum(share[i] * f for i, f in done_frac.items())
+                bar.refresh()
+        except KeyboardInterrupt:
+            # Batches not started are dropped; those running finish and keep their rows.
+            for fut in pending:
+                fut.cancel()
+            for fut in wait([f for f in pending if not f.cancelled()]).done:
+                if fut.exception() is None:
+                    results.append(fut.result())
+            raise
     return ran
 
 

@@ -38,8 +38,10 @@ def reference(params):
 
 def test_libm_mode_is_bit_identical_to_mujoco_plant(params, reference):
     s = _scenario(params)
-    for nthread in (1, 2):  # the vectorised libm path
-        got = _run(BatchMujocoPlant(params, s.batch_size, tanh="libm", nthread=nthread), params, s)
+    for nthread in (1, 2):
+        plant = BatchMujocoPlant(params, s.batch_size, tanh="libm", nthread=nthread)
+        plant._scalar = False  # the vectorised libm path (3 simulations would take the scalar one)
+        got = _run(plant, params, s)
         for name in COMPARED + ("true_state",):
             np.testing.assert_array_equal(got[name], reference[name], err_msg=f"{name}, nthread={nthread}")
     assert reference["clamp_force_n"][-1].min() > 5e3  # the brake did clamp
