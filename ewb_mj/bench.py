@@ -1,6 +1,8 @@
 """Benchmark of the simulation on the machine it runs on.
 
-Every figure is the median of ``repeats`` timed runs (wall clock):
+Every figure is the median of ``repeats`` timed runs, in wall-clock time and,
+as ``cpu_*``, in process CPU time (all threads; the figures to read when other
+processes load the machine):
 
 * ``bare_physics``: microseconds per ``mj_step`` of the caliper model at its
   timestep, stepped in C (``mj_step(m, d, nstep)``) from a clamped state, and
@@ -41,20 +43,24 @@ CONTROLLERS = ("cascaded", "state-feedback", "state-feedback-no-pi", "hybrid")
 BATCH_SIZES = (1, 16, 64, 256)
 
 
-def _median_time(fn: Callable[[], object], repeats: int) -> float:
+def _median_time(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
     return _median_times([fn], repeats)[0]
 
 
-def _median_times(fns: Sequence[Callable[[], object]], repeats: int) -> list[float]:
-    """Median wall time of each function; the repeats alternate between them, so that a
-    change of the machine's load during the benchmark affects all of them alike."""
-    times: list[list[float]] = [[] for _ in fns]
+def _median_times(fns: Sequence[Callable[[], object]], repeats: int) -> list[tuple[float, float]]:
+    """Median wall time and process CPU time (all threads) of each function, s.
+
+    The repeats alternate between the functions, so that a change of the machine's
+    load during the benchmark affects all of them alike. The CPU time is the figure
+    to read on a loaded machine (other processes take wall time, not CPU time).
+    """
+    times: list[list[tuple[float, float]]] = [[] for _ in fns]
     for _ in range(repeats):
         for fn, t in zip(fns, times, strict=True):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             fn()
-            t.append(time.perf_counter() - t0)
-    return [statistics.median(t) for t in times]
+            t.append((time.perf_counter() - t0, time.process_time() - c0))
+    return [(statistics.median(w for w, _ in t), statistics.median(c for _, c in t)) for t in times]
 
 
 def _clamped_state(p: BrakeParameters) -> tuple[mujoco.MjModel, np.ndarray]:
@@ -84,10 +90,10 @@ def bare_physics(p: BrakeParameters, n_steps: int, repeats: int) -> dict:
         mujoco.mj_setState(m, d, state, spec)
         mujoco.mj_step(m, d, n_steps)
 
-    wall = _median_time(run, repeats)
+    wall, cpu = _median_time(run, repeats)
     us = wall / n_steps * 1e6
-    return {"us_per_step": us, "realtime_factor": m.opt.timestep * 1e6 / us, "timestep_s": m.opt.timestep,
-            "steps": n_steps}
+    return {"us_per_step": us, "cpu_us_per_step": cpu / n_steps * 1e6, "realtime_factor": m.opt.timestep * 1e6 / us,
+            "timestep_s": m.opt.timestep, "steps": n_steps}
 
 
 def _scenario(p: BrakeParameters, duration_s: float, batch: int):
@@ -170,9 +176,11 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
         kinds = {"batch": lambda s: BatchMujocoPlant(p, s.batch_size, nthread=1, tanh="libm"),
                  "loop": lambda s: MujocoPlant(p, s.batch_size)}
         walls = _median_times([closed_loop(p, ctrl, f, loop_s) for f in kinds.values()], repeats)
-        for kind, wall in zip(kinds, walls, strict=True):
+        for kind, (wall, cpu) in zip(kinds, walls, strict=True):
             entry[kind] = {"realtime_factor": loop_s / wall, "us_per_step": wall / n_loop * 1e6,
-                           "wall_over_bare": wall / (n_loop * bare_s_per_step)}
+                           "cpu_us_per_step": cpu / n_loop * 1e6,
+                           "wall_over_bare": wall / (n_loop * bare_s_per_step),
+                           "cpu_over_bare": cpu / (n_loop * bare["cpu_us_per_step"] * 1e-6)}
         out["closed_loop"][name] = entry
 
     ctrl = make_controller("cascaded", p)
@@ -182,13 +190,16 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
     for b in batch_sizes:
         run = closed_loop(p, ctrl, lambda s, b=b: BatchMujocoPlant(p, s.batch_size, nthread=min(nthread, b)),
                           batch_s, batch=b)
-        wall, bare_wall = _median_times([run, bare_batch(p, b, n_batch, min(nthread, b))], repeats)
+        (wall, cpu), (bare_wall, bare_cpu) = _median_times([run, bare_batch(p, b, n_batch, min(nthread, b))],
+                                                           repeats)
         rtf = b * batch_s / wall
         single = rtf if single is None and b == 1 else single
         out["batched"][str(b)] = {
             "realtime_factor": rtf, "bare_realtime_factor": b * batch_s / bare_wall,
             "us_per_sim_step": wall / (n_batch * b) * 1e6,
             "python_overhead_pct": 100.0 * (wall / bare_wall - 1.0),
+            "cpu_us_per_sim_step": cpu / (n_batch * b) * 1e6,
+            "python_overhead_cpu_pct": 100.0 * (cpu / bare_cpu - 1.0),
         }
     for entry in out["batched"].values():
         entry["throughput_over_single"] = entry["realtime_factor"] / single if single else float("nan")
@@ -196,7 +207,7 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
     def reduced(s):
         return ReducedPlant(p, s.batch_size, operating_clamp_force_n=10e3)
 
-    wall = _median_time(closed_loop(p, ctrl, reduced, loop_s), repeats)
+    wall, _ = _median_time(closed_loop(p, ctrl, reduced, loop_s), repeats)
     out["reduced"] = {"controller": "cascaded", "realtime_factor": loop_s / wall, "us_per_step": wall / n_loop * 1e6}
     out["machine"]["load_average_end"] = os.getloadavg()[0]
     return out
@@ -209,19 +220,22 @@ def format_table(r: dict) -> str:
              f"mujoco {m['mujoco']}, timestep {r['timestep_s']:g} s; load average {m['load_average_start']:.2f} "
              f"at start, {m['load_average_end']:.2f} at end)", ""]
     b = r["bare_physics"]
-    lines.append(f"bare physics: {b['us_per_step']:.2f} us per mj_step  ({b['realtime_factor']:.2f}x real time)")
+    lines.append(f"bare physics: {b['us_per_step']:.2f} us per mj_step  ({b['realtime_factor']:.2f}x real time; "
+                 f"CPU {b['cpu_us_per_step']:.2f} us)")
     lines += ["", "closed loop, one simulation (step scenario)",
-              f"  {'controller':22s} {'plant':6s} {'x real time':>11s} {'us/step':>9s} {'wall/bare':>10s}"]
+              f"  {'controller':22s} {'plant':6s} {'x real time':>11s} {'us/step':>9s} {'wall/bare':>10s} "
+              f"{'cpu us/step':>12s}"]
     for name, entry in r["closed_loop"].items():
         for kind, e in entry.items():
             lines.append(f"  {name:22s} {kind:6s} {e['realtime_factor']:11.3f} {e['us_per_step']:9.1f} "
-                         f"{e['wall_over_bare']:10.2f}")
+                         f"{e['wall_over_bare']:10.2f} {e['cpu_us_per_step']:12.1f}")
     lines += ["", f"batched (cascaded, {m['nthread']} threads): simulated s per wall s",
               f"  {'batch':>6s} {'closed loop':>12s} {'bare':>9s} {'us/sim-step':>12s} {'python %':>9s} "
-              f"{'vs 1 sim':>9s}"]
+              f"{'vs 1 sim':>9s} {'cpu us/sim-step':>16s} {'cpu python %':>13s}"]
     for size, e in r["batched"].items():
         lines.append(f"  {size:>6s} {e['realtime_factor']:12.3f} {e['bare_realtime_factor']:9.3f} "
-                     f"{e['us_per_sim_step']:12.2f} {e['python_overhead_pct']:9.1f} {e['throughput_over_single']:9.2f}")
+                     f"{e['us_per_sim_step']:12.2f} {e['python_overhead_pct']:9.1f} {e['throughput_over_single']:9.2f} "
+                     f"{e['cpu_us_per_sim_step']:16.2f} {e['python_overhead_cpu_pct']:13.1f}")
     red = r["reduced"]
     lines += ["", f"reduced plant ({red['controller']}): {red['realtime_factor']:.3f}x real time, "
                   f"{red['us_per_step']:.1f} us per step"]

@@ -21,12 +21,12 @@ def test_bench_quick_json(capsys):
     assert _positive(r["bare_physics"]["us_per_step"]) and _positive(r["bare_physics"]["realtime_factor"])
     for kind in ("batch", "loop"):
         e = r["closed_loop"]["cascaded"][kind]
-        assert all(_positive(e[k]) for k in ("realtime_factor", "us_per_step", "wall_over_bare"))
+        assert all(_positive(e[k]) for k in ("realtime_factor", "us_per_step", "wall_over_bare", "cpu_us_per_step"))
     assert set(r["batched"]) == {"1", "4"}
     for e in r["batched"].values():
         assert all(_positive(e[k]) for k in ("realtime_factor", "bare_realtime_factor", "us_per_sim_step",
-                                             "throughput_over_single"))
-        assert math.isfinite(e["python_overhead_pct"])
+                                             "throughput_over_single", "cpu_us_per_sim_step"))
+        assert math.isfinite(e["python_overhead_pct"]) and math.isfinite(e["python_overhead_cpu_pct"])
     assert _positive(r["reduced"]["realtime_factor"])
     assert "bare physics" in format_table(r)
 
