@@ -533,7 +533,8 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, *, backend: str = "local", w
     spec : the campaign (validated with :func:`validate` first).
     out_dir : output directory (``results.csv``, ``campaign.json``, ``robustness_map.png``).
     backend : ``"local"`` (batched multibody plant on this machine's cores) or ``"dask"``.
-    workers : local: threads of each batch; dask: workers of the LocalCluster (default: CPU count).
+    workers : local: threads (up to this many batches at once, each in a Python thread whose
+        physics releases the GIL); dask: workers of the LocalCluster (default: CPU count).
     scheduler : dask: address of an existing scheduler (no LocalCluster is started).
     progress : show a tqdm progress bar (on a terminal).
     metric : column drawn in the robustness map.

@@ -30,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, help="output directory (rerun it to resume)")
     p.add_argument("--backend", default="local", help="local (default) | dask")
     p.add_argument("--workers", type=int, default=None,
-                   help="local: threads per batch; dask: LocalCluster workers (default: CPU count)")
+                   help="local: threads (batches run side by side; one batch on several threads when "
+                        "fewer batches remain); dask: LocalCluster workers (default: CPU count)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask: connect to this scheduler")
     p.add_argument("--set", metavar="NAME=START:STOP:COUNT", action="append", default=[],
                    help="sweep (or, with one value, change) a parameter field of the plant (repeatable)")
