@@ -35,6 +35,7 @@ from controllers import make_controller
 
 from .linearise import linearise_multibody
 from .metrics import timeseries_csv
+from .mujoco_plant import SimulationDiverged
 from .params import BrakeParameters
 from .reduced import max_holdable_force_n, reduced_model
 from .runner import COLUMNS, make_plant, run_closed_loop
@@ -102,7 +103,9 @@ def full_config() -> CampaignConfig:
         controllers=CONTROLLERS,
         closed_scenarios=tuple((s, d) for s in ("mu-sweep", "step-40kN", "steps-1-5-1kN", "ramp-15kN")
                                for d in ("forward", "backward")),
-        region_forces_n=(2e3, 10e3, 20e3, 40e3),
+        # Demands holdable at every mu of the sweep in both directions (the
+        # backward envelope at mu = 1 is 18.8 kN): beyond it the wedge runs away.
+        region_forces_n=(2e3, 10e3, 15e3),
         region_directions=("forward", "backward"),
         region_controller="state-feedback",
         nonlinear_controllers=("cascaded", "state-feedback"),
@@ -248,11 +251,17 @@ def closed_loop_case(p: BrakeParameters, controller: str, scenario_name: str, di
     mb_params = p if plant_params is None else plant_params
     scenario = build_scenario(scenario_name, p, mu=mu, direction=direction, demand_n=demand_n)
     results = {}
+    mus = scenario.batch_mu if scenario.batch_mu is not None else (mu,)
     for kind, params in (("mujoco", mb_params), ("linear", p)):
         plant = make_plant(kind, params, scenario, seed=seed)
-        results[kind] = run_closed_loop(plant, make_controller(controller, p), scenario)
+        try:
+            results[kind] = run_closed_loop(plant, make_controller(controller, p), scenario)
+        except SimulationDiverged as exc:
+            return [{"kind": "closed_loop", "effect": effect, "controller": controller, "scenario": scenario_name,
+                     "direction": direction, "mu": float(mu_b), "demand_n": float(scenario.step_to_n),
+                     "fit_force_pct": math.nan, "fit_angle_pct": math.nan, "fit_current_pct": math.nan,
+                     "diverged": f"{kind}: {exc}"} for mu_b in mus]
     out = []
-    mus = scenario.batch_mu if scenario.batch_mu is not None else (mu,)
     for b, mu_b in enumerate(mus):
         mb, red = _members(results["mujoco"], b), _members(results["linear"], b)
         row = {"kind": "closed_loop", "effect": effect, "controller": controller, "scenario": scenario_name,
