@@ -2,18 +2,25 @@
 
 Each subcommand lives in :mod:`ewb_mj.commands` and registers itself through
 ``register(subparsers)``. Bad input prints one line on stderr naming the
-problem and exits with code 2 (no traceback, nothing written).
+problem and exits with code 2 (no traceback, nothing written). A diverged
+multibody simulation exits with code 3. SIGINT and SIGTERM stop a command
+cleanly: they raise an exception in the main thread, so every atomic write in
+progress removes its temporary file; the exit code is 128 + the signal number
+(130, 143).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
+from collections.abc import Iterator
 
 from .commands.common import UsageError
 
-__all__ = ["main", "COMMAND_MODULES"]
+__all__ = ["main", "COMMAND_MODULES", "Interrupted", "interrupt_signals"]
 
 #: Subcommand modules, in the order ``ewb-mj --help`` lists them.
 COMMAND_MODULES = (
@@ -39,6 +46,37 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived; ``signum`` says which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+@contextlib.contextmanager
+def interrupt_signals() -> Iterator[None]:
+    """While inside, SIGINT and SIGTERM raise :class:`Interrupted` in the main thread (then restored).
+
+    Outside the main thread (where Python cannot install handlers) it does nothing.
+    """
+
+    def handler(signum: int, frame) -> None:
+        raise Interrupted(signum)
+
+    previous = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, handler)
+    except ValueError:  # not the main thread
+        pass
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="ewb-mj", description="Electronic wedge brake simulation workbench (MuJoCo).")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -56,17 +94,24 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from .mujoco_plant import SimulationDiverged, quiet_warnings
+
     try:
-        return int(args.func(args) or 0)
+        with interrupt_signals(), quiet_warnings():
+            return int(args.func(args) or 0)
     except UsageError as exc:
         sys.stderr.write(f"ewb-mj {args.command}: error: {exc}\n")
         return 2
+    except SimulationDiverged as exc:
+        sys.stderr.write(f"ewb-mj {args.command}: error: {exc}\n")
+        return 3
     except ValueError as exc:
         sys.stderr.write(f"ewb-mj {args.command}: error: {exc}\n")
         return 2
-    except KeyboardInterrupt:
-        sys.stderr.write(f"ewb-mj {args.command}: interrupted\n")
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        sys.stderr.write(f"ewb-mj {args.command}: interrupted ({signal.Signals(signum).name})\n")
+        return 128 + int(signum)
 
 
 if __name__ == "__main__":

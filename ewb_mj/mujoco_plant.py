@@ -22,8 +22,10 @@ differentiate the step with respect to them (:mod:`ewb_mj.linearise`).
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
+from collections.abc import Iterator
 from pathlib import Path
 
 import mujoco
@@ -33,17 +35,67 @@ from .builder import caliper_mjcf
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement
 
-__all__ = ["MujocoPlant", "compile_model", "DISC_MODES", "ModelFileError", "SimulationDiverged"]
+__all__ = ["MujocoPlant", "compile_model", "DISC_MODES", "ModelFileError", "SimulationDiverged", "quiet_warnings"]
 
 DISC_MODES = ("bench", "free")
 
 
-class SimulationDiverged(RuntimeError):
-    """The multibody simulation produced a non-finite or out-of-range state."""
+class SimulationDiverged(RuntimeError):  # noqa: N818 - the public name predates the rule
+    """The multibody simulation produced a non-finite or out-of-range state.
+
+    Attributes
+    ----------
+    time_s : simulated time at which the check failed, s (NaN if unknown).
+    what : what diverged, one phrase (e.g. ``"clamp force 3.1e+07 N beyond 2.7e+05 N"``).
+    setting : the setting to change, one phrase (e.g. ``"reduce timestep_s"``).
+    partial_series : the time series recorded up to the failure (set by the runner), or None.
+    """
+
+    def __init__(self, message: str, *, time_s: float = math.nan, what: str = "", setting: str = "") -> None:
+        super().__init__(message)
+        self.time_s = float(time_s)
+        self.what = what or message
+        self.setting = setting
+        self.partial_series: dict | None = None
+
+
+#: Contact penetration beyond which the multibody simulation counts as diverged, m
+#: (the stiff pad and flank contacts penetrate about 1e-7 m at 10 kN).
+PENETRATION_LIMIT_M = 1e-4
+#: Clamp force beyond which it counts as diverged, in units of the sensor range.
+FORCE_LIMIT_FACTOR = 3.0
+#: Simulated time between the penetration and force checks, s.
+CHECK_INTERVAL_S = 0.01
+
+_WARNING_NAMES = {int(w): n.removeprefix("mjWARN_") for n, w in mujoco.mjtWarning.__members__.items()
+                  if n != "mjNWARNING"}
+_WARNING_HINTS = {
+    "BADQACC": "reduce timestep_s (or check the masses and stiffnesses)",
+    "BADQPOS": "reduce timestep_s (or check the masses and stiffnesses)",
+    "BADQVEL": "reduce timestep_s (or check the masses and stiffnesses)",
+    "BADCTRL": "check the motor and supply fields",
+    "CONTACTFULL": "check the model file (too many contacts)",
+    "CNSTRFULL": "check the model file (too many constraints)",
+    "INERTIA": "check the mass fields (wedge_mass_kg, nut_mass_kg, rod_mass_kg, ...)",
+}
 
 
 class ModelFileError(ValueError):
     """A user-supplied model file is missing or does not compile."""
+
+
+@contextlib.contextmanager
+def quiet_warnings() -> Iterator[list[str]]:
+    """While inside, MuJoCo's warnings are collected in the yielded list instead of being
+    printed and appended to ``MUJOCO_LOG.TXT`` in the working directory (the plant's
+    divergence check reports them); the previous handler is restored on exit."""
+    messages: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(messages.append)
+    try:
+        yield messages
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def compile_model(p: BrakeParameters, disc_mode: str = "bench", model_path: str | Path | None = None
@@ -62,7 +114,7 @@ def compile_model(p: BrakeParameters, disc_mode: str = "bench", model_path: str 
     try:
         model = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "unknown error"
+        first = " ".join(str(exc).split())[:200] or "unknown error"
         raise ModelFileError(f"{path}: model does not compile ({first})") from None
     for kind, name in (("joint", "wedge_x"), ("actuator", "motor"), ("actuator", "pad_inner_friction"),
                        ("sensor", "pad_inner_normal_force"), ("keyframe", "released")):
@@ -124,6 +176,9 @@ class MujocoPlant(BrakePlant):
         self._use_efficiency = params.screw_model == "efficiency"
         self.pad_friction_n = np.zeros((self.batch_size, 2))
         self.pad_normal_n = np.zeros((self.batch_size, 2))
+        self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
+        self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
+        self._bridge_q = self._q["caliper_bridge"]
         self.reset()
 
     # --- interface --------------------------------------------------------------------
@@ -146,6 +201,8 @@ class MujocoPlant(BrakePlant):
             mb.actuator_biasprm[list(self._fric_act), 2] = 0.0
             mujoco.mj_forward(mb, d)
         self.time_s = 0.0
+        self._steps = 0
+        self._warnings_seen = [int(np.sum(d.warning.number)) for d in self.data]
         self.pad_friction_n[:] = 0.0
         self.pad_normal_n[:] = 0.0
         self._normal_filtered = np.zeros((self.batch_size, 2))
@@ -208,14 +265,56 @@ class MujocoPlant(BrakePlant):
                     d.ctrl[loss_act] = -c * self._ratio * abs(f_ax) * math.tanh(omega / w_reg)
                 mujoco.mj_step(mb, d)
             self.pad_normal_n[b] = (d.sensordata[ti], d.sensordata[to])
-        self._check_finite()
+        self._steps += 1
+        self._check_divergence(full=self._steps % self._check_every == 0)
 
-    def _check_finite(self) -> None:
+    def _diverged(self, b: int, what: str, setting: str) -> SimulationDiverged:
+        # The step that failed ends after _steps control periods (time_s advances after _advance).
+        t = round(self._steps * self.control_period_s, 9)
+        return SimulationDiverged(f"simulation {b} diverged at t = {t:.4f} s: {what}; {setting}",
+                                  time_s=t, what=what, setting=setting)
+
+    def _check_divergence(self, full: bool) -> None:
+        """Raise :class:`SimulationDiverged` on a MuJoCo warning or a non-finite state (every
+        control period) or on a penetration or clamp force beyond its bound (``full``: every
+        ``CHECK_INTERVAL_S``).
+
+        MuJoCo resets the data to the model's initial state when it meets a bad
+        acceleration, position or velocity and only counts a warning, so the
+        warning counters are the first check.
+        """
         for b, d in enumerate(self.data):
+            count = int(np.sum(d.warning.number))
+            if count != self._warnings_seen[b]:
+                self._warnings_seen[b] = count
+                names = [_WARNING_NAMES.get(i, str(i)) for i, w in enumerate(d.warning.number) if w]
+                hint = next((_WARNING_HINTS[n] for n in names if n in _WARNING_HINTS), "reduce timestep_s")
+                where = ""
+                for n in names:
+                    if n in ("BADQACC", "BADQVEL"):
+                        dof = int(d.warning.lastinfo[list(_WARNING_NAMES.values()).index(n)])
+                        if 0 <= dof < self.model.nv:
+                            where = f" at joint {self.model.joint(int(self.model.dof_jntid[dof])).name}"
+                        break
+                raise self._diverged(b, f"MuJoCo warning {', '.join(names)}{where} (it reset the state)", hint)
             if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act))):
-                raise SimulationDiverged(
-                    f"simulation {b} diverged at t = {self.time_s:.6f} s (non-finite state); reduce timestep_s"
-                )
+                raise self._diverged(b, "non-finite state", "reduce timestep_s")
+            if not full:
+                continue
+            force = float(self.params.caliper_force_n(d.qpos[self._bridge_q]))
+            if not abs(force) <= self._force_limit_n:
+                raise self._diverged(
+                    b, f"clamp force {force:.3g} N beyond {FORCE_LIMIT_FACTOR:g} x force_sensor_range_n "
+                       f"({self._force_limit_n:.3g} N)",
+                    "the loop or the integration is unstable: check the stiffness fields "
+                    "(caliper_stiffness_n_per_m, axial_stiffness_n_per_m) or reduce timestep_s")
+            if d.ncon:
+                depth = float(-np.min(d.contact.dist[:d.ncon]))
+                if depth > PENETRATION_LIMIT_M:
+                    raise self._diverged(
+                        b, f"contact penetration {depth:.3g} m beyond {PENETRATION_LIMIT_M:g} m",
+                        "the contacts are too soft for the masses: check wedge_mass_kg and the pad masses, "
+                        "or reduce timestep_s")
 
     # --- states -----------------------------------------------------------------------
     @property

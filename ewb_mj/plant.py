@@ -47,6 +47,11 @@ class ForceSensor:
 
     Clamp force: 10-bit quantisation over the range after Gaussian noise;
     motor angle: encoder quantisation; motor current: Gaussian noise.
+
+    Fault hooks (set by the runner's fault injection, :meth:`clear_faults` undoes them):
+    ``stuck_value_n`` freezes the force reading, ``noise_scale`` multiplies the
+    force noise, ``frozen_angle_rad`` freezes the encoder reading. The noise is
+    drawn whatever the faults, so the random stream does not depend on them.
     """
 
     def __init__(self, p: BrakeParameters, batch_size: int, seed: int | None = 0) -> None:
@@ -58,6 +63,14 @@ class ForceSensor:
         #: A sensor fault can freeze the force reading (``None``: healthy).
         self.stuck_value_n: np.ndarray | None = None
         self.noise_scale = 1.0
+        #: An encoder fault can freeze the motor angle reading, rad (``None``: healthy).
+        self.frozen_angle_rad: np.ndarray | None = None
+
+    def clear_faults(self) -> None:
+        """Healthy sensors again."""
+        self.stuck_value_n = None
+        self.noise_scale = 1.0
+        self.frozen_angle_rad = None
 
     def measure(self, clamp_force_n: np.ndarray, motor_angle_rad: np.ndarray, motor_current_a: np.ndarray,
                 disc_speed_rad_s: np.ndarray) -> Measurement:
@@ -67,6 +80,8 @@ class ForceSensor:
         if self.stuck_value_n is not None:
             force = self.stuck_value_n.copy()
         angle = np.round(motor_angle_rad / self._count_rad) * self._count_rad
+        if self.frozen_angle_rad is not None:
+            angle = self.frozen_angle_rad.copy()
         current = motor_current_a + p.current_sensor_noise_std_a * self._rng.standard_normal(self._b)
         slow = np.abs(disc_speed_rad_s) < p.wheel_speed_threshold_rad_s
         direction = np.sign(np.where(slow, 0.0, disc_speed_rad_s))
@@ -97,6 +112,8 @@ class BrakePlant(ABC):
         self.time_s = 0.0
         self.friction_coefficient = np.full(self.batch_size, 0.4)
         self.last_voltage_v = np.zeros(self.batch_size)
+        #: Voltage the bridge can apply, V, shape (B,): U_bat, or 0 after a power loss.
+        self.available_voltage_v = np.full(self.batch_size, params.supply_voltage_v)
 
     # --- to implement ---------------------------------------------------------------
     @abstractmethod
@@ -132,6 +149,11 @@ class BrakePlant(ABC):
         """Set the bench's disc speed (or the free rig's current speed), rad/s."""
 
     # --- shared ---------------------------------------------------------------------
+    def clear_faults(self) -> None:
+        """Undo every injected fault: healthy sensors, full supply voltage."""
+        self.sensors.clear_faults()
+        self.available_voltage_v = np.full(self.batch_size, self.params.supply_voltage_v)
+
     def set_friction(self, mu: np.ndarray | float) -> None:
         """Set the pad/disc friction coefficient of every simulation."""
         mu = np.broadcast_to(np.asarray(mu, dtype=float), (self.batch_size,)).copy()
@@ -140,9 +162,11 @@ class BrakePlant(ABC):
         self.friction_coefficient = mu
 
     def step(self, motor_voltage_v: np.ndarray | float) -> Measurement:
-        """Apply a motor voltage (clipped to +-U_bat) for one control period; return the measurements."""
+        """Apply a motor voltage (clipped to +-U_bat, or to the available voltage after a
+        power loss) for one control period; return the measurements."""
         u = np.broadcast_to(np.asarray(motor_voltage_v, dtype=float), (self.batch_size,))
-        u = np.clip(u, -self.params.supply_voltage_v, self.params.supply_voltage_v)
+        limit = self.available_voltage_v
+        u = np.clip(u, -limit, limit)
         self.last_voltage_v = u.copy()
         self._advance(u)
         self.time_s += self.control_period_s

@@ -3,9 +3,10 @@
 Per control period ``dt`` (the plant's ``control_period_s``), at time ``t_k``:
 
 1. the scenario sets the friction coefficient, the bench drum's speed demand
-   and any fault due by ``t_k`` on the plant;
+   and any fault due by ``t_k`` on the plant (:class:`ewb_mj.faults.FaultInjector`);
 2. the controller turns the demand and the measurement of ``t_k`` into a motor
-   voltage (``controller.update``);
+   voltage (``controller.update``); after a power loss with the fail-safe
+   modelled, the fail-safe release's voltage replaces it;
 3. the plant advances to ``t_{k+1}`` (``plant.step``), and one row is recorded
    at ``t_{k+1}``: the true states after the step, the measurement the plant
    returns, the voltage applied during the step, the demand and trajectory of
@@ -13,14 +14,19 @@ Per control period ``dt`` (the plant's ``control_period_s``), at time ``t_k``:
 
 Every recorded series has shape ``(T, B)`` (``t_s``: ``(T,)``), so a batch
 runs as one call; :func:`batch_member` picks one simulation.
+
+When the multibody plant diverges (:class:`ewb_mj.mujoco_plant.SimulationDiverged`)
+the run stops; the exception carries the rows recorded so far as ``partial_series``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
+from .faults import FailSafeRelease, FaultInjector
 from .params import BrakeParameters
 from .plant import BrakePlant
 from .scenarios import Scenario
@@ -58,17 +64,20 @@ SampleHook = Callable[[float, BrakePlant, dict], None]
 
 
 def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int | None = 0,
-               control_period_s: float = 1e-4) -> BrakePlant:
+               control_period_s: float = 1e-4, model_path: str | Path | None = None) -> BrakePlant:
     """The plant a scenario needs: ``"mujoco"`` (:class:`MujocoPlant`) or ``"linear"`` (:class:`ReducedPlant`).
 
     Batch size and disc mode come from the scenario; the reduced plant is
     linearised (backward rod, nonlinear caliper) at the scenario's largest demand.
+    ``model_path``: an MJCF file for the multibody plant instead of the built model.
     """
     if kind == "mujoco":
         from .mujoco_plant import MujocoPlant
 
         return MujocoPlant(params, batch_size=scenario.batch_size, control_period_s=control_period_s,
-                           disc_mode=scenario.disc_mode, seed=seed)
+                           disc_mode=scenario.disc_mode, seed=seed, model_path=model_path)
+    if model_path is not None:
+        raise ValueError(f"model file {model_path}: needs the mujoco plant")
     if kind == "linear":
         from .reduced_plant import ReducedPlant
 
@@ -80,6 +89,10 @@ def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int
 
 def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: dict) -> None:
     mu = scenario.mu_at(t_s)
+    injector: FaultInjector = state["faults"]
+    jump = injector.mu_override(t_s)
+    if jump is not None:
+        mu = np.full(mu.shape, jump)
     if state["mu_resolution"] > 0:
         mu = np.round(mu / state["mu_resolution"]) * state["mu_resolution"]
     if not np.array_equal(mu, state.get("mu")):
@@ -94,16 +107,14 @@ def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: di
             else:
                 plant.set_disc_speed(w)
             state["disc_target"] = w
-    for i, fault in enumerate(scenario.faults):
-        if i not in state["faults_done"] and t_s >= fault.time_s - 1e-12:
-            if fault.kind == "stuck-force-sensor":
-                plant.sensors.stuck_value_n = np.asarray(state["last_measured_force_n"], dtype=float).copy()
-            state["faults_done"].add(i)
+    if "last_measurement" in state:
+        injector.apply(plant, t_s, state["last_measurement"])
 
 
 def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, duration_s: float | None = None,
                     record_every: int = 1, mu_resolution: float = 1e-3, on_sample: SampleHook | None = None,
-                    progress: Callable[[int, int], None] | None = None) -> dict[str, np.ndarray]:
+                    progress: Callable[[int, int], None] | None = None,
+                    fail_safe: FailSafeRelease | None = None) -> dict[str, np.ndarray]:
     """Run a scenario in closed loop; return the recorded time series.
 
     Parameters
@@ -121,6 +132,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     on_sample : hook called after every recorded step, ``on_sample(t_s, plant, row)``
         (e.g. a Rerun recorder logging ``plant.data[0]``).
     progress : called as ``progress(done_steps, total_steps)`` every 500 steps and at the end.
+    fail_safe : the release mechanism of a scenario with ``fail_safe`` (None: the default
+        :class:`ewb_mj.faults.FailSafeRelease`).
 
     Returns
     -------
@@ -144,14 +157,18 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     n_rows = n_steps // record_every
 
     plant.reset()
+    if hasattr(plant, "clear_faults"):
+        plant.clear_faults()
     controller.reset(b)
     if hasattr(controller, "set_trajectory_mode"):
         controller.set_trajectory_mode(scenario.trajectory_mode)
     plant.set_disc_speed(scenario.disc_speed_rad_s(0.0))
-    state: dict = {"faults_done": set(), "disc_target": scenario.disc_speed_rad_s(0.0),
+    injector = FaultInjector(scenario, plant.params, fail_safe)
+    state: dict = {"faults": injector, "disc_target": scenario.disc_speed_rad_s(0.0),
                    "mu_resolution": float(mu_resolution)}
     _apply_scenario(plant, scenario, 0.0, state)
     measurement = plant.measure()
+    from .mujoco_plant import SimulationDiverged
 
     out = {name: np.zeros((n_rows, b)) for name in COLUMNS if name != "t_s"}
     out["t_s"] = np.zeros(n_rows)
@@ -166,17 +183,31 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     demand_value = None
     demand = np.zeros(b)
     nan_current = np.full(b, np.nan)
+    failsafe = scenario.fail_safe
+    check_every = max(1, int(round(0.01 / dt)))
     for k in range(n_steps):
         t = k * dt
         if varying:
-            state["last_measured_force_n"] = measurement.clamp_force_n
+            state["last_measurement"] = measurement
             _apply_scenario(plant, scenario, t, state)
         value = scenario.demand_n(t)
         if value != demand_value:
             demand = np.full(b, value)
             demand_value = value
         voltage = controller.update(t, demand, measurement)
-        measurement = plant.step(voltage)
+        if failsafe:
+            voltage = injector.voltage(voltage, measurement)
+        try:
+            measurement = plant.step(voltage)
+            if (k + 1) % check_every == 0 and not np.all(np.isfinite(plant.true_state)):
+                # Any plant (the reduced one has no checks of its own), e.g. a NaN voltage.
+                raise SimulationDiverged(
+                    f"diverged at t = {(k + 1) * dt:.4f} s: non-finite state; the controller or the parameter set "
+                    "gives an unstable loop", time_s=(k + 1) * dt, what="non-finite state",
+                    setting="check the parameter set")
+        except SimulationDiverged as exc:
+            exc.partial_series = _truncate(out, row_i, controller)
+            raise
         if (k + 1) % record_every == 0 and row_i < n_rows:
             x = plant.true_state
             u = plant.last_voltage_v
@@ -216,6 +247,13 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
             progress(k + 1, n_steps)
     out["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
     return out
+
+
+def _truncate(out: dict[str, np.ndarray], rows: int, controller) -> dict[str, np.ndarray]:
+    """The first ``rows`` rows of a run's series (a run stopped early)."""
+    part = {name: value[:rows].copy() for name, value in out.items()}
+    part["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
+    return part
 
 
 def batch_member(series: dict[str, np.ndarray], index: int) -> dict[str, np.ndarray]:

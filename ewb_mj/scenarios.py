@@ -21,10 +21,12 @@ import numpy as np
 
 from .params import BrakeParameters
 
-__all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "build_scenario", "FAULT_KINDS", "DIRECTIONS"]
+__all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "FAULT_SCENARIO_NAMES", "build_scenario", "FAULT_KINDS",
+           "DIRECTIONS"]
 
 DIRECTIONS = ("forward", "backward")
-FAULT_KINDS = ("stuck-force-sensor",)
+#: Faults the runner can inject (see :class:`Fault`).
+FAULT_KINDS = ("stuck-force-sensor", "noisy-force-sensor", "encoder-dropout", "power-loss", "mu-jump")
 
 #: 100 km/h at the wheel's rolling radius.
 STOP_SPEED_KMH = 100.0
@@ -87,14 +89,41 @@ class Profile:
 
 @dataclass(frozen=True)
 class Fault:
-    """A fault injected at a time. ``stuck-force-sensor``: the force reading freezes at its last value."""
+    """A fault injected at a time, lasting ``duration_s`` (None: to the end of the run).
+
+    Kinds (``value`` is kind-specific):
+
+    * ``stuck-force-sensor``: the force reading freezes at its last value;
+    * ``noisy-force-sensor``: the force sensor's noise is ``value`` times its nominal
+      ``force_sensor_noise_std_n`` (4: the classical sensor's 0.4 % of range);
+    * ``encoder-dropout``: the motor angle reading freezes at its last value;
+    * ``power-loss``: the supply drops to 0 V (the bridge shorts the motor); with the
+      scenario's ``fail_safe`` the release mechanism takes over (:mod:`ewb_mj.faults`);
+    * ``mu-jump``: the friction coefficient is ``value`` while the fault lasts.
+    """
 
     time_s: float
     kind: str = "stuck-force-sensor"
+    duration_s: float | None = None
+    value: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
             raise ValueError(f"fault: kind must be one of {', '.join(FAULT_KINDS)}, got {self.kind!r}")
+        if not (math.isfinite(self.time_s) and self.time_s >= 0):
+            raise ValueError(f"fault: time_s must be >= 0, got {self.time_s!r}")
+        if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"fault: duration_s must be > 0, got {self.duration_s!r}")
+        if not math.isfinite(self.value):
+            raise ValueError(f"fault: value must be finite, got {self.value!r}")
+
+    @property
+    def end_s(self) -> float:
+        """End of the fault, s (inf: lasts to the end of the run)."""
+        return math.inf if self.duration_s is None else self.time_s + self.duration_s
+
+    def to_dict(self) -> dict:
+        return {"time_s": self.time_s, "kind": self.kind, "duration_s": self.duration_s, "value": self.value}
 
 
 @dataclass(frozen=True)
@@ -137,6 +166,10 @@ class Scenario:
     ramp_window_s: tuple[float, float] | None = None
     direction: str = "forward"
     extra: dict = field(default_factory=dict)
+    #: Power-loss faults: the fail-safe release mechanism is modelled.
+    fail_safe: bool = False
+    #: Options passed to the controller's factory, e.g. ``(("current_limit_a", 40.0),)``.
+    controller_options: tuple[tuple[str, float], ...] = ()
 
     @property
     def batch_size(self) -> int:
@@ -159,7 +192,9 @@ class Scenario:
             "demand_n": self.demand_n.to_dict(),
             "mu": self.mu.to_dict(),
             "disc_speed_rad_s": self.disc_speed_rad_s.to_dict(),
-            "faults": [{"time_s": f.time_s, "kind": f.kind} for f in self.faults],
+            "faults": [f.to_dict() for f in self.faults],
+            "fail_safe": self.fail_safe,
+            "controller_options": dict(self.controller_options),
             "batch_mu": list(self.batch_mu) if self.batch_mu is not None else None,
             "step_time_s": self.step_time_s,
             "step_from_n": self.step_from_n,
@@ -170,8 +205,15 @@ class Scenario:
         }
 
 
+#: Fault scenarios of the brake itself (``sensor-stuck`` is ``stuck-sensor`` under the common prefix).
+FAULT_SCENARIO_NAMES = ("power-loss", "power-loss-failsafe", "sensor-stuck", "sensor-noisy", "encoder-dropout",
+                        "current-limit", "mu-jump")
+
 SCENARIO_NAMES = ("step", "step-40kN", "steps-1-5-1kN", "ramp-15kN", "mu-sweep", "reversal", "fade", "stop",
-                  "stuck-sensor")
+                  "stuck-sensor", *FAULT_SCENARIO_NAMES)
+
+#: Time at which the fault scenarios' fault strikes, s (the step of T_STEP_S has settled).
+T_FAULT_S = 0.25
 
 #: Step time of the step scenarios, s (a short released lead-in is on record).
 T_STEP_S = 0.05
@@ -182,7 +224,8 @@ def _step(value_n: float, t_s: float = T_STEP_S) -> Profile:
 
 
 def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direction: str = "forward",
-                   demand_n: float | None = None, duration_s: float | None = None) -> Scenario:
+                   demand_n: float | None = None, duration_s: float | None = None,
+                   fail_safe: bool = False) -> Scenario:
     """Build a named scenario.
 
     Parameters
@@ -195,6 +238,13 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
     demand_n : demand of ``step`` (default 10 kN), and of ``reversal``, ``fade``,
         ``stop``, ``mu-sweep`` and ``stuck-sensor`` when given.
     duration_s : override the scenario's duration, s.
+    fail_safe : model the fail-safe release on power loss (``power-loss``; the
+        same as ``power-loss-failsafe``).
+
+    Fault scenarios (:data:`FAULT_SCENARIO_NAMES`): a step to the demand at
+    ``T_STEP_S`` (20 kN for ``power-loss``, 10 kN otherwise), held; at
+    ``T_FAULT_S`` the fault strikes (``current-limit``: the controller's current
+    limit is halved for the whole run, and the step is 20 kN in the ABS mode).
     """
     if name not in SCENARIO_NAMES:
         raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)}")
@@ -272,7 +322,10 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
                         step_to_n=force, hold_window_s=(T_STEP_S, dur),
                         extra={"initial_speed_kmh": STOP_SPEED_KMH}, **common)
 
-    # stuck-sensor
+    if name in FAULT_SCENARIO_NAMES and name != "sensor-stuck":
+        return _fault_scenario(name, params, mu, direction, demand_n, duration_s, fail_safe, bench, common)
+
+    # stuck-sensor (sensor-stuck)
     force = demand_n if demand_n is not None else 10e3
     dur = duration_s or 0.45
     t_fault = 0.3
@@ -282,3 +335,48 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
                     duration_s=dur, demand_n=demand, mu=const_mu, disc_speed_rad_s=bench, trajectory_mode="comfort",
                     faults=(Fault(t_fault, "stuck-force-sensor"),), step_time_s=T_STEP_S, step_from_n=0.0,
                     step_to_n=force, hold_window_s=(T_STEP_S, t_fault), **common)
+
+
+#: The controllers' nominal current limit, A (``current-limit`` halves it).
+NOMINAL_CURRENT_LIMIT_A = 80.0
+
+
+def _fault_scenario(name: str, params: BrakeParameters, mu: float, direction: str, demand_n: float | None,
+                    duration_s: float | None, fail_safe: bool, bench: Profile, common: dict) -> Scenario:
+    """The fault scenarios other than ``sensor-stuck`` (see :func:`build_scenario`)."""
+    t_f = T_FAULT_S
+    if name in ("power-loss", "power-loss-failsafe"):
+        force = demand_n if demand_n is not None else 20e3
+        dur = duration_s or 0.6
+        safe = fail_safe or name == "power-loss-failsafe"
+        what = "the fail-safe releases the wedge" if safe else "no fail-safe"
+        return Scenario(name=name, description=f"{force / 1e3:g} kN at mu = {mu:g}; at {t_f:g} s the supply drops to "
+                                               f"0 V ({what})",
+                        duration_s=dur, demand_n=_step(force), mu=Profile.constant(mu), disc_speed_rad_s=bench,
+                        trajectory_mode="comfort", faults=(Fault(t_f, "power-loss"),), fail_safe=safe,
+                        step_time_s=T_STEP_S, step_to_n=force, hold_window_s=(T_STEP_S, t_f), **common)
+    force = demand_n if demand_n is not None else 10e3
+    dur = duration_s or 0.45
+    base = {"duration_s": dur, "mu": Profile.constant(mu), "disc_speed_rad_s": bench, "trajectory_mode": "comfort",
+            "step_time_s": T_STEP_S, "step_to_n": force, "hold_window_s": (T_STEP_S, t_f), **common}
+    if name == "sensor-noisy":
+        return Scenario(name=name, description=f"{force / 1e3:g} kN; at {t_f:g} s the force sensor's noise rises to "
+                                               f"0.4 % of range (4 x nominal)",
+                        demand_n=_step(force), faults=(Fault(t_f, "noisy-force-sensor", value=4.0),), **base)
+    if name == "encoder-dropout":
+        return Scenario(name=name, description=f"{force / 1e3:g} kN; at {t_f:g} s the motor angle reading freezes "
+                                               f"for 20 ms",
+                        demand_n=_step(force), faults=(Fault(t_f, "encoder-dropout", duration_s=0.02),), **base)
+    if name == "mu-jump":
+        high = 1.0
+        base["duration_s"] = duration_s or 0.6  # 0.2 s after the jump back to settle
+        return Scenario(name=name, description=f"{force / 1e3:g} kN; mu steps {mu:g} -> {high:g} at {t_f:g} s and "
+                                               f"back at {t_f + 0.15:g} s",
+                        demand_n=_step(force), faults=(Fault(t_f, "mu-jump", duration_s=0.15, value=high),), **base)
+    # current-limit: the limit halved for the whole run; a fast 20 kN step needs the current.
+    force = demand_n if demand_n is not None else 20e3
+    limit = 0.5 * NOMINAL_CURRENT_LIMIT_A
+    base.update(step_to_n=force, hold_window_s=(T_STEP_S, dur), trajectory_mode="abs")
+    return Scenario(name=name, description=f"{force / 1e3:g} kN step (ABS mode) with the controller's current limit "
+                                           f"halved to {limit:g} A",
+                    demand_n=_step(force), controller_options=(("current_limit_a", limit),), **base)

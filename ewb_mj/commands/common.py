@@ -14,7 +14,8 @@ from typing import Any
 
 from ..params import BrakeParameters, nominal_parameters
 
-__all__ = ["UsageError", "add_params_options", "params_from_args", "finite_float", "write_atomic", "prepare_out_dir"]
+__all__ = ["UsageError", "add_params_options", "params_from_args", "read_params_file", "finite_float", "write_atomic",
+           "prepare_out_dir"]
 
 
 class UsageError(Exception):
@@ -40,10 +41,20 @@ def add_params_options(parser: argparse.ArgumentParser) -> None:
                         help="override one parameter field (repeatable)")
 
 
-def _coerce(name: str, value: Any, source: str) -> Any:
+#: Upper bounds of the integer fields (beyond them the sensor models overflow).
+_INT_LIMITS = {"force_sensor_bits": 32, "encoder_counts_per_rev": 2**31}
+
+
+def _coerce(name: str, value: Any, source: str, *, strict: bool = False) -> Any:
+    """One field's value, converted to the field's type; :class:`UsageError` naming ``source`` and the field.
+
+    ``strict`` (a TOML file): numbers must be TOML numbers, not strings.
+    """
     types = {f.name: f.type for f in fields(BrakeParameters)}
+    if isinstance(value, dict):
+        raise UsageError(f"{source}: [{name}]: a table; the fields go at the top level of the file, without sections")
     if name not in types:
-        raise UsageError(f"{source}: unknown parameter field {name!r}")
+        raise UsageError(f"{source}: unknown parameter field {name!r} (see ewb-mj params)")
     kind = types[name]
     if kind == "str":
         if not isinstance(value, str):
@@ -52,42 +63,73 @@ def _coerce(name: str, value: Any, source: str) -> Any:
     if isinstance(value, bool):
         raise UsageError(f"{source}: {name}: must be a number, got {value!r}")
     if isinstance(value, str):
+        if strict:
+            raise UsageError(f"{source}: {name}: must be a number, got the string {value!r}")
         try:
             value = float(value)
         except ValueError:
             raise UsageError(f"{source}: {name}: must be a number, got {value!r}") from None
     if not isinstance(value, (int, float)):
         raise UsageError(f"{source}: {name}: must be a number, got {value!r}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise UsageError(f"{source}: {name}: must be finite, got {value!r}")
     if kind == "int":
         if not float(value).is_integer():
             raise UsageError(f"{source}: {name}: must be an integer, got {value!r}")
-        return int(value)
+        value = int(value)
+        if name in _INT_LIMITS and value > _INT_LIMITS[name]:
+            raise UsageError(f"{source}: {name}: must be <= {_INT_LIMITS[name]}, got {value!r}")
+        return value
     return float(value)
 
 
-def params_from_args(args: argparse.Namespace) -> BrakeParameters:
-    """The nominal set, updated from ``--params`` then ``--set``; validated."""
-    changes: dict[str, Any] = {}
-    path = getattr(args, "params", None)
-    if path is not None:
-        try:
-            data = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise UsageError(f"{path}: no such parameter file") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise UsageError(f"{path}: not valid TOML ({exc})") from None
-        for name, value in data.items():
-            changes[name] = _coerce(name, value, str(path))
-    for item in getattr(args, "set", []) or []:
-        if "=" not in item:
-            raise UsageError(f"--set {item!r}: expected NAME=VALUE")
-        name, value = item.split("=", 1)
-        changes[name.strip()] = _coerce(name.strip(), value.strip(), "--set")
+def _validated(changes: dict[str, Any], source: str) -> BrakeParameters:
     try:
         return nominal_parameters().replace(**changes)
     except ValueError as exc:
-        src = str(path) if path is not None else "--set"
-        raise UsageError(f"{src}: {exc}") from None
+        raise UsageError(f"{source}: {exc}") from None
+
+
+def read_params_file(path: Path) -> dict[str, Any]:
+    """The fields of a TOML parameter file, coerced and checked field by field (not yet as a set)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UsageError(f"{path}: no such parameter file") from None
+    except IsADirectoryError:
+        raise UsageError(f"{path}: is a directory, not a parameter file") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"{path}: not a text (UTF-8) file") from None
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"{path}: not valid TOML ({exc})") from None
+    if not data:
+        raise UsageError(f"{path}: empty parameter file (no fields); give at least one field, or no --params")
+    return {name: _coerce(name, value, str(path), strict=True) for name, value in data.items()}
+
+
+def params_from_args(args: argparse.Namespace) -> BrakeParameters:
+    """The nominal set, updated from ``--params`` then ``--set``; validated.
+
+    Errors name their source: the file (its fields alone must form a valid set
+    with the nominal values) or ``--set``.
+    """
+    changes: dict[str, Any] = {}
+    path = getattr(args, "params", None)
+    if path is not None:
+        changes.update(read_params_file(Path(path)))
+        _validated(changes, str(path))
+    sets = getattr(args, "set", []) or []
+    for item in sets:
+        if "=" not in item:
+            raise UsageError(f"--set {item!r}: expected NAME=VALUE")
+        name, value = item.split("=", 1)
+        changes[name.strip()] = _coerce(name.strip(), value.strip(), f"--set {item}")
+    return _validated(changes, "--set" if sets else str(path) if path is not None else "parameters")
 
 
 def prepare_out_dir(path: Path) -> Path:

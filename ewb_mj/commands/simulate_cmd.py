@@ -6,6 +6,17 @@ scenario, the options). ``mu-sweep`` runs its five mu values as one batch and
 writes ``DIR/timeseries_mu<mu>.csv`` per mu, with one summary entry each.
 Files are written only after the run has finished, each atomically; bad input
 is reported in one line (exit code 2) before anything is written.
+
+``--demand-file FILE.csv`` replaces the scenario's demand (:mod:`ewb_mj.demand`),
+``--model FILE.xml`` simulates a given MJCF caliper, ``--fail-safe`` models the
+fail-safe release of the ``power-loss`` scenario. A fault scenario's summary
+has a ``fault`` entry (:func:`ewb_mj.faults.assess_faults`).
+
+If the multibody simulation diverges, the run stops with one line on stderr
+(simulated time, what diverged, the setting to change) and exit code 3, and
+writes what it has as ``timeseries.partial.csv`` (``timeseries_mu<mu>.partial.csv``)
+with ``summary.json`` saying ``"complete": false`` and why; a complete run
+says ``"complete": true``. Either removes the other kind's stale series files.
 """
 
 from __future__ import annotations
@@ -17,12 +28,18 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..demand import read_demand_csv, with_demand
+from ..faults import assess_faults
 from ..metrics import summarize, timeseries_csv
+from ..mujoco_plant import SimulationDiverged
 from ..runner import COLUMNS, PLANT_KINDS, batch_member, make_plant, run_closed_loop
 from ..scenarios import DIRECTIONS, SCENARIO_NAMES, Scenario, build_scenario
 from .common import UsageError, add_params_options, dumps, finite_float, params_from_args, prepare_out_dir, write_atomic
 
-__all__ = ["register", "run", "simulate", "SimulationOutput", "rerun_hook", "check_arguments"]
+__all__ = ["register", "run", "simulate", "SimulationOutput", "rerun_hook", "check_arguments", "DIVERGED_EXIT_CODE"]
+
+#: Exit code of a run whose multibody simulation diverged.
+DIVERGED_EXIT_CODE = 3
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,6 +56,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rerun", metavar="FILE.rrd", type=Path, default=None,
                    help="also write a Rerun recording of batch member 0 (mujoco plant)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--demand-file", metavar="FILE.csv", type=Path, default=None,
+                   help="force-demand profile replacing the scenario's: CSV with header t_s,demand_n")
+    p.add_argument("--model", metavar="FILE.xml", type=Path, default=None,
+                   help="simulate this MJCF caliper model instead of the one built from the parameters (mujoco plant)")
+    p.add_argument("--fail-safe", action="store_true",
+                   help="power-loss: model the fail-safe release (same as --scenario power-loss-failsafe)")
     add_params_options(p)
     p.set_defaults(func=run)
 
@@ -65,6 +88,12 @@ def check_arguments(args: argparse.Namespace, force_range_n: float) -> None:
         raise UsageError(f"--demand: must be in [0, {force_range_n:g}] N (the caliper's range), got {args.demand:g}")
     if args.seed < 0:
         raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    if getattr(args, "demand_file", None) is not None and args.demand is not None:
+        raise UsageError("--demand and --demand-file: give one of them")
+    if getattr(args, "model", None) is not None and args.plant != "mujoco":
+        raise UsageError("--model: needs --plant mujoco")
+    if getattr(args, "fail_safe", False) and not args.scenario.startswith("power-loss"):
+        raise UsageError(f"--fail-safe: only for the power-loss scenario, not {args.scenario!r}")
     if args.rerun is not None:
         if args.plant != "mujoco":
             raise UsageError("--rerun: needs --plant mujoco (the recording draws the multibody model)")
@@ -89,37 +118,69 @@ def mu_label(mu: float) -> str:
 
 
 def simulate(params, scenario: Scenario, controller_name: str, plant_kind: str, seed: int = 0,
-             on_sample=None, progress=None) -> tuple[dict, SimulationOutput]:
-    """Run a scenario; return the series and the files' contents (nothing written)."""
+             on_sample=None, progress=None, *, model_path: Path | None = None, controller=None,
+             plant=None) -> tuple[dict, SimulationOutput]:
+    """Run a scenario; return the series and the files' contents (nothing written).
+
+    ``controller`` and ``plant`` may be given already built (else they are built
+    here, the controller with the scenario's ``controller_options``). A
+    divergence raises :class:`SimulationDiverged` with ``partial_output`` (a
+    :class:`SimulationOutput` of the rows so far) attached.
+    """
+    if controller is None:
+        controller = build_controller(controller_name, params, scenario)
+    if plant is None:
+        plant = make_plant(plant_kind, params, scenario, seed=seed, model_path=model_path)
+    try:
+        series = run_closed_loop(plant, controller, scenario, on_sample=on_sample, progress=progress)
+    except SimulationDiverged as exc:
+        partial = exc.partial_series
+        exc.partial_output = _output(params, scenario, controller_name, plant_kind, seed, partial, exc) \
+            if partial is not None else None
+        raise
+    return series, _output(params, scenario, controller_name, plant_kind, seed, series, None)
+
+
+def build_controller(controller_name: str, params, scenario: Scenario):
+    """The controller of a run, with the scenario's controller options (e.g. a halved current limit)."""
     from controllers import make_controller
 
-    controller = make_controller(controller_name, params)
-    plant = make_plant(plant_kind, params, scenario, seed=seed)
-    series = run_closed_loop(plant, controller, scenario, on_sample=on_sample, progress=progress)
+    return make_controller(controller_name, params, **dict(scenario.controller_options))
+
+
+def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, seed: int, series: dict,
+            diverged: SimulationDiverged | None) -> SimulationOutput:
     out = SimulationOutput()
     runs = []
+    suffix = ".csv" if diverged is None else ".partial.csv"
     for b in range(scenario.batch_size):
         member = batch_member(series, b)
         summary = summarize(member, scenario, params.supply_voltage_v)
         if scenario.batch_mu is not None:
             mu = scenario.batch_mu[b]
             summary["mu"] = mu
-            name = f"timeseries_{mu_label(mu)}.csv"
+            name = f"timeseries_{mu_label(mu)}{suffix}"
         else:
-            summary["mu"] = float(member["mu"][0])
-            name = "timeseries.csv"
+            summary["mu"] = float(member["mu"][0]) if len(member["mu"]) else float(scenario.mu(0.0))
+            name = f"timeseries{suffix}"
         summary["timeseries"] = name
         summary.pop("scenario", None)
+        fault = assess_faults(member, scenario, params) if len(member["t_s"]) else None
+        if fault is not None:
+            summary["fault"] = fault
         out.files[name] = timeseries_csv(member, COLUMNS)
         runs.append(summary)
     out.summary = {
         "controller": controller_name,
         "plant": plant_kind,
         "seed": seed,
+        "complete": diverged is None,
+        **({} if diverged is None else {"diverged": {"time_s": diverged.time_s, "what": diverged.what,
+                                                     "setting": diverged.setting, "message": str(diverged)}}),
         "scenario": scenario.to_dict(),
         **({"runs": runs} if scenario.batch_mu is not None else runs[0]),
     }
-    return series, out
+    return out
 
 
 def rerun_hook(recorder):
@@ -135,20 +196,40 @@ def rerun_hook(recorder):
     return hook
 
 
-def run(args: argparse.Namespace) -> int:
+def _prepare(args: argparse.Namespace):
+    """Validate every input and build the run (nothing written): (params, scenario, controller, plant)."""
     params = params_from_args(args)
     check_arguments(args, params.force_sensor_range_n)
     try:
         scenario = build_scenario(args.scenario, params, mu=args.mu, direction=args.direction,
-                                  demand_n=args.demand, duration_s=args.duration)
+                                  demand_n=args.demand, duration_s=args.duration, fail_safe=args.fail_safe)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    if args.demand_file is not None:
+        try:
+            profile = read_demand_csv(args.demand_file, params.force_sensor_range_n)
+        except ValueError as exc:
+            raise UsageError(f"--demand-file {exc}") from None
+        scenario = with_demand(scenario, profile, str(args.demand_file), args.duration)
+        if scenario.duration_s > 60:
+            raise UsageError(f"--demand-file {args.demand_file}: the profile lasts {scenario.duration_s:g} s; "
+                             "at most 60 s (or give --duration)")
     try:
-        from controllers import make_controller
-
-        make_controller(args.controller, params)  # fails early if the controller cannot be built
+        controller = build_controller(args.controller, params, scenario)
     except (ImportError, AttributeError) as exc:
         raise UsageError(f"--controller {args.controller}: not available ({exc})") from None
+    except (ValueError, ArithmeticError) as exc:
+        raise UsageError(f"--controller {args.controller}: cannot be designed for this parameter set ({exc})") from None
+    try:
+        plant = make_plant(args.plant, params, scenario, seed=args.seed, model_path=args.model)
+    except ValueError as exc:
+        source = f"--model {exc}" if args.model is not None and str(args.model) in str(exc) else str(exc)
+        raise UsageError(source) from None
+    return params, scenario, controller, plant
+
+
+def run(args: argparse.Namespace) -> int:
+    params, scenario, controller, plant = _prepare(args)
     out_dir = prepare_out_dir(args.out)
 
     progress = None
@@ -165,6 +246,7 @@ def run(args: argparse.Namespace) -> int:
     recorder = None
     rrd_tmp = None
     on_sample = None
+    diverged = None
     try:
         if args.rerun is not None:
             from viz.recorder import RerunRecorder
@@ -174,11 +256,17 @@ def run(args: argparse.Namespace) -> int:
             fd, rrd_tmp = tempfile.mkstemp(dir=args.rerun.parent if str(args.rerun.parent) else ".",
                                            prefix=f".{args.rerun.name}.", suffix=".tmp.rrd")
             os.close(fd)
-            recorder = RerunRecorder(Path(rrd_tmp), params, compile_model(params), scalar_rate_hz=1000.0)
+            recorder = RerunRecorder(Path(rrd_tmp), params, compile_model(params, model_path=args.model),
+                                     scalar_rate_hz=1000.0)
             recorder.log_static()
             on_sample = rerun_hook(recorder)
-        series, output = simulate(params, scenario, args.controller, args.plant, seed=args.seed,
-                                  on_sample=on_sample, progress=progress)
+        try:
+            series, output = simulate(params, scenario, args.controller, args.plant, seed=args.seed,
+                                      on_sample=on_sample, progress=progress, controller=controller, plant=plant)
+        except SimulationDiverged as exc:
+            if getattr(exc, "partial_output", None) is None:
+                raise
+            diverged, output = exc, exc.partial_output
         if recorder is not None:
             recorder.close()
             recorder = None
@@ -195,13 +283,33 @@ def run(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     output.summary["params"] = params.to_dict()
+    if args.demand_file is not None:
+        output.summary["demand_file"] = str(args.demand_file)
+    if args.model is not None:
+        output.summary["model_file"] = str(args.model)
+    _remove_stale(out_dir, output.files)
     for name, text in output.files.items():
         write_atomic(out_dir / name, text)
     write_atomic(out_dir / "summary.json", dumps(output.summary) + "\n")
     if rrd_tmp is not None:
         os.replace(rrd_tmp, args.rerun)
+    if diverged is not None:
+        sys.stderr.write(f"ewb-mj simulate: error: {diverged} (partial series written to "
+                         f"{out_dir / next(iter(output.files))})\n")
+        return DIVERGED_EXIT_CODE
     _print_summary(output.summary, out_dir)
     return 0
+
+
+def _remove_stale(out_dir: Path, names) -> None:
+    """Remove series files of the other kind (complete / partial) left by an earlier run in the directory."""
+    keep = set(names)
+    for name in list(keep):
+        other = name.replace(".partial.csv", ".csv") if name.endswith(".partial.csv") else \
+            name.removesuffix(".csv") + ".partial.csv"
+        path = out_dir / other
+        if other not in keep and path.is_file():
+            path.unlink()
 
 
 def _fmt(value, spec: str) -> str:
@@ -220,4 +328,7 @@ def _print_summary(summary: dict, out_dir: Path) -> None:
               f"{_fmt(r['peak_battery_current_a'], '12.1f')}  {_fmt(r['hold_power_w'], '7.2f')}  "
               f"{_fmt(r.get('ramp_rms_error_pct'), '11.2f')}  "
               f"{'raised at ' + _fmt(r['diagnosis_time_s'], '.4f') + ' s' if r['diagnosis_raised'] else 'no'}")
+    for r in runs:
+        if "fault" in r:
+            print(f"  fault {r['fault']['kind']} at {r['fault']['fault_time_s']:g} s: {r['fault']['outcome']}")
     print(f"wrote {out_dir}")
