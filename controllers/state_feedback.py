@@ -369,11 +369,22 @@ class StateFeedbackController(BrakeController):
     def _regulate(self, g: dict, sel, y_all: np.ndarray, ref: np.ndarray, m: Measurement) -> np.ndarray:
         """Kalman update, regulator, limiter and integrators for the members ``sel``."""
         y = y_all[sel, : g["ny"]]
-        x_hat = self._x_hat[sel] @ g["P"].T + np.outer(self._u[sel], g["Bp"]) + g["c"] + y @ g["L"].T
-        self._x_hat[sel] = x_hat
         r = ref[sel]
         f_meas = m.clamp_force_n[sel]
-        error = r - f_meas
+        flagged = self.diagnosis_flag[sel]
+        if np.any(flagged):
+            # Degraded mode once the diagnosis has risen (e.g. a stuck force
+            # sensor): the filter replaces the force reading by its own
+            # prediction, so it runs on the motor angle and current alone, and
+            # the force integrators are held.
+            x_pred = self._x_hat[sel] @ g["Ad"].T + np.outer(self._u[sel], g["Bd"]) + g["ed"]
+            f_pred = x_pred @ g["C0"] + g["f0"]
+            y = y.copy()
+            y[:, 0] = np.where(flagged, f_pred, y[:, 0])
+            f_meas = np.where(flagged, f_pred, f_meas)
+        x_hat = self._x_hat[sel] @ g["P"].T + np.outer(self._u[sel], g["Bp"]) + g["c"] + y @ g["L"].T
+        self._x_hat[sel] = x_hat
+        error = np.where(flagged, 0.0, r - f_meas)
         f_ref = r + self.pi_gain * error + self._pi_integral[sel] if self.outer_pi else r
         z = self._z[sel]
         u = g["a0"] + g["a1"] * f_ref - x_hat @ g["K"] - g["ki"] * z
@@ -398,6 +409,7 @@ class StateFeedbackController(BrakeController):
         return {
             "P": i_lc @ d.Ad, "Bp": i_lc @ d.Bd, "c": i_lc @ d.ed - d.L @ d.f, "L": d.L, "ny": d.C.shape[0],
             "K": d.K, "ki": d.k_integral, "a0": d.u_ss0 + d.K @ d.x_ss0, "a1": d.u_ss1 + d.K @ d.x_ss1,
+            "Ad": d.Ad, "Bd": d.Bd, "ed": d.ed, "C0": d.C[0], "f0": float(d.f[0]),
         }
 
     def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:

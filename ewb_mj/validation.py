@@ -341,10 +341,19 @@ def run_campaign(p: BrakeParameters, cfg: CampaignConfig, progress: Callable[[It
     cost = {"compare_linearisation": 1.0, "open_loop_chirp": 3.0, "closed_loop_case": 8.0}
     order = sorted(range(len(cases)), key=lambda i: -cost[cases[i][0]] * (2.5 if "stop" in cases[i][1] else 1.0))
     done: dict[int, list[dict]] = {}
-    with ProcessPoolExecutor(max_workers=n_workers) as pool:
+    pool = ProcessPoolExecutor(max_workers=n_workers)
+    try:
         futures = {pool.submit(_run_case, cases[i]): i for i in order}
         for future in wrap(as_completed(futures), total=len(cases)):
             done[futures[future]] = future.result()
+    except BaseException:
+        # An interrupt (SIGINT/SIGTERM) or a failed case: drop the queued cases
+        # and stop the workers now rather than after the whole queue.
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
+        raise
+    pool.shutdown()
     for i in range(len(cases)):
         results.extend(done[i])
     return results
