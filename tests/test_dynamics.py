@@ -31,9 +31,11 @@ def test_open_loop_multibody_stable_below_tan_alpha_runaway_above(params, mu):
     p = params.replace(screw_model="ideal")
     plant, _, settled = settle_plant(p, mu, "forward", 10e3)
     assert settled
-    dev = _open_loop_deviation(plant, plant.last_voltage_v[0], 0.3)
     model = reduced_model(p, mu)
     pole = model.poles[0].real
+    # Stable: 0.4 s, six time constants. Runaway: 0.25 s, long enough to see it and
+    # short of the plant's divergence bound (three times the caliper's 90 kN range).
+    dev = _open_loop_deviation(plant, plant.last_voltage_v[0], 0.4 if pole < 0 else 0.25)
     if mu < math.tan(p.wedge_angle_rad):
         assert pole < 0
         # Settles to the new equilibrium the reduced model predicts for +0.2 V.
