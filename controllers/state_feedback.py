@@ -131,7 +131,10 @@ def design_state_feedback(p: BrakeParameters, *, direction: str = "forward", mu_
     """
     if input_kind not in ("voltage", "current"):
         raise ValueError(f"input_kind: must be voltage or current, got {input_kind!r}")
-    model = reduced_model(p, mu_design, direction, operating_force_n)
+    # The design model is the paper's linear one (linear caliper, K_Cal): a
+    # nonlinear caliper's linearisation at operating_force_n carries an affine
+    # offset that would misplace the released brake (1.9 kN at zero demand).
+    model = reduced_model(p.replace(caliper_stiffness_law="linear"), mu_design, direction, operating_force_n)
     if input_kind == "current":
         model = _current_input_model(model, current_bandwidth_rad_s)
     n = model.A.shape[0]
@@ -371,12 +374,13 @@ class StateFeedbackController(BrakeController):
         y = y_all[sel, : g["ny"]]
         r = ref[sel]
         f_meas = m.clamp_force_n[sel]
-        flagged = self.diagnosis_flag[sel]
+        flagged = self._sensor_failed[sel]
         if np.any(flagged):
-            # Degraded mode once the diagnosis has risen (e.g. a stuck force
-            # sensor): the filter replaces the force reading by its own
+            # Degraded mode once the diagnosis has found the force reading frozen
+            # (a stuck sensor): the filter replaces the reading by its own
             # prediction, so it runs on the motor angle and current alone, and
-            # the force integrators are held.
+            # the force integrators are held. A tracking deviation alone (the
+            # force lagging the trajectory) keeps the sensor in the loop.
             x_pred = self._x_hat[sel] @ g["Ad"].T + np.outer(self._u[sel], g["Bd"]) + g["ed"]
             f_pred = x_pred @ g["C0"] + g["f0"]
             y = y.copy()
@@ -423,6 +427,9 @@ class StateFeedbackController(BrakeController):
         self.trajectory_n = ref.copy()
         self.diagnosis_flag = self.trajectory.diagnose_against(t_s, ref, m.clamp_force_n).copy()
         self.diagnosis_time_s = self.trajectory.diagnosis_time_s.copy()
+        causes = self.trajectory.diagnosis_cause
+        self._sensor_failed = self.diagnosis_flag & np.array([c == "frozen" for c in causes]) \
+            if np.any(self.diagnosis_flag) else np.zeros(self.batch_size, dtype=bool)
         self._count += 1
         if (self._count - 1) % self.decimation:
             return self._u
