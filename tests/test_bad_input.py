@@ -136,7 +136,7 @@ def test_missing_parameter_file_and_bad_set(tmp_path, capsys):
     ["params"], ["statics", "--force", "10000"], ["design"], ["figures", "--out", "{out}"],
     ["validate", "--out", "{out}"], ["scenario-table", "--out", "{out}"], ["build", "--root", "{out}"],
     ["sweep", "--scenario", "step", "--controller", "cascaded", "--mu", "0.4", "--out", "{out}"],
-    ["simulate", "--scenario", "step", "--out", "{out}"],
+    ["simulate", "--scenario", "step", "--out", "{out}"], ["bench", "--quick", "--out", "{out}/b.json"],
 ])
 def test_every_command_takes_params(tmp_path, capsys, command):
     path = tmp_path / "brake.toml"
@@ -144,8 +144,7 @@ def test_every_command_takes_params(tmp_path, capsys, command):
     out = tmp_path / "never"
     argv = [a.replace("{out}", str(out)) for a in command] + ["--params", str(path)]
     rc, err = _main(argv, capsys)
-    if rc == 2 and "unrecognized arguments: --params" in err:
-        pytest.skip(f"{command[0]} has no --params")
+    assert "unrecognized arguments: --params" not in err, f"{command[0]} has no --params"
     line = _one_line(err)
     assert rc == 2 and str(path) in line and "wedge_mass_kg" in line, line
     assert not out.exists()

@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .common import UsageError, dumps, write_atomic
+from .common import UsageError, add_params_options, dumps, params_from_args, write_atomic
 
 __all__ = ["register", "run"]
 
@@ -25,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controllers", default=None, metavar="NAME,...", help="controllers (default: all)")
     p.add_argument("--threads", type=int, default=None, help="threads of the batched plant (default: CPU count)")
     p.add_argument("--out", type=Path, default=None, metavar="FILE.json", help="also write the JSON here")
+    add_params_options(p)
     p.set_defaults(func=run)
 
 
@@ -43,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..bench import BATCH_SIZES, CONTROLLERS, format_table, run_benchmark
 
+    params = params_from_args(args)
     if args.repeats is not None and args.repeats < 1:
         raise UsageError(f"--repeats: must be >= 1, got {args.repeats}")
     if args.threads is not None and args.threads < 1:
@@ -55,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None and not args.out.parent.is_dir():
         raise UsageError(f"--out: {args.out.parent} is not a directory")
     result = run_benchmark(quick=args.quick, repeats=args.repeats, controllers=controllers, batch_sizes=sizes,
-                           nthread=args.threads)
+                           nthread=args.threads, params=params)
     text = dumps(result) + "\n"
     if args.out is not None:
         write_atomic(args.out, text)
