@@ -78,6 +78,7 @@ class StateFeedbackDesign:
     u_ss1: float
     integral: bool
     input_kind: str = "voltage"
+    current_bandwidth_rad_s: float = 0.0
 
     def steady_state(self, force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Design model's steady state for clamp forces, ``(B, 5)`` and ``(B,)``."""
@@ -179,7 +180,8 @@ def design_state_feedback(p: BrakeParameters, *, direction: str = "forward", mu_
     gain = pk @ c.T @ np.linalg.inv(c @ pk @ c.T + rn)
     x0, x1, u0, u1 = _steady_state_affine(model)
     return StateFeedbackDesign(direction, mu_design, sample_time_s, ad, bd[:, 0], ed, c, model.f, k, k_int, gain,
-                               x0, x1, u0, u1, integral, input_kind)
+                               x0, x1, u0, u1, integral, input_kind,
+                               current_bandwidth_rad_s if input_kind == "current" else 0.0)
 
 
 def _current_input_model(model: ReducedModel, bandwidth_rad_s: float) -> ReducedModel:
@@ -209,6 +211,9 @@ def closed_loop_matrices(p: BrakeParameters, design: StateFeedbackDesign, mu: fl
     Returns ``(A_cl, B_cl, C_cl)`` of the deviation from the affine offsets.
     """
     plant = reduced_model(p, mu, design.direction, operating_force_n)
+    if design.input_kind == "current":
+        # The hybrid: the plant as its state feedback sees it, behind the current loop.
+        plant = _current_input_model(plant, design.current_bandwidth_rad_s)
     ap, bp, _ = plant.discretize(design.sample_time_s)
     bp = bp[:, 0]
     c = design.C

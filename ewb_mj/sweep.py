@@ -333,8 +333,6 @@ def linear_margin(controller, params: BrakeParameters, mu: float, direction: str
         designs = getattr(controller, "designs", None)
         if designs is not None:
             design = designs[1 if direction == "forward" else -1]
-            if getattr(design, "input_kind", "voltage") != "voltage":
-                return math.nan, "none", None
             from controllers.state_feedback import closed_loop_static_gain
 
             rho = float(closed_loop_static_gain(params, design, [mu], force_n)[0, 1])
