@@ -22,6 +22,20 @@ class UsageError(Exception):
     """Bad input from the user: reported as one line, exit code 2."""
 
 
+def check_choice(option: str, value: str, allowed, what: str = "") -> None:
+    """Raise :class:`UsageError` unless ``value`` is one of ``allowed``.
+
+    ``what`` names the kind of thing ("scenario", "controller"): with it the
+    message reads "unknown scenario 'x'; known: a, b", without it "must be one
+    of a, b, got 'x'".
+    """
+    if value in allowed:
+        return
+    if what:
+        raise UsageError(f"{option}: unknown {what} {value!r}; known: {', '.join(allowed)}")
+    raise UsageError(f"{option}: must be one of {', '.join(allowed)}, got {value!r}")
+
+
 def finite_float(text: str) -> float:
     """argparse type: a finite float."""
     try:

@@ -34,7 +34,16 @@ from ..metrics import summarize, timeseries_csv
 from ..mujoco_plant import SimulationDiverged
 from ..runner import COLUMNS, PLANT_KINDS, batch_member, make_plant, run_closed_loop
 from ..scenarios import DIRECTIONS, SCENARIO_NAMES, Scenario, build_scenario
-from .common import UsageError, add_params_options, dumps, finite_float, params_from_args, prepare_out_dir, write_atomic
+from .common import (
+    UsageError,
+    add_params_options,
+    check_choice,
+    dumps,
+    finite_float,
+    params_from_args,
+    prepare_out_dir,
+    write_atomic,
+)
 
 __all__ = ["register", "run", "simulate", "SimulationOutput", "rerun_hook", "check_arguments", "DIVERGED_EXIT_CODE"]
 
@@ -70,12 +79,9 @@ def check_arguments(args: argparse.Namespace, force_range_n: float) -> None:
     """Validate the options; :class:`UsageError` naming the first problem."""
     from controllers import CONTROLLER_NAMES
 
-    if args.scenario not in SCENARIO_NAMES:
-        raise UsageError(f"--scenario: unknown scenario {args.scenario!r}; known: {', '.join(SCENARIO_NAMES)}")
-    if args.controller not in CONTROLLER_NAMES:
-        raise UsageError(f"--controller: unknown controller {args.controller!r}; known: {', '.join(CONTROLLER_NAMES)}")
-    if args.plant not in PLANT_KINDS:
-        raise UsageError(f"--plant: must be one of {', '.join(PLANT_KINDS)}, got {args.plant!r}")
+    check_choice("--scenario", args.scenario, SCENARIO_NAMES, "scenario")
+    check_choice("--controller", args.controller, CONTROLLER_NAMES, "controller")
+    check_choice("--plant", args.plant, PLANT_KINDS)
     if args.direction not in DIRECTIONS:
         raise UsageError(f"--direction: must be forward or backward, got {args.direction!r}")
     if not 0.0 <= args.mu <= 1.5:

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from ..sweep import BACKENDS, PLANTS, CampaignSpec, parse_range, parse_set, run_campaign, validate
-from .common import UsageError, finite_float, params_from_args, prepare_out_dir
+from .common import UsageError, check_choice, finite_float, params_from_args, prepare_out_dir
 
 __all__ = ["register", "run", "spec_from_args"]
 
@@ -51,10 +51,8 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
     directions = {"forward": ("forward",), "backward": ("backward",), "both": ("forward", "backward")}
     if args.direction not in directions:
         raise UsageError(f"--direction: must be forward, backward or both, got {args.direction!r}")
-    if args.backend not in BACKENDS:
-        raise UsageError(f"--backend: must be one of {', '.join(BACKENDS)}, got {args.backend!r}")
-    if args.plant not in PLANTS:
-        raise UsageError(f"--plant: must be one of {', '.join(PLANTS)}, got {args.plant!r}")
+    check_choice("--backend", args.backend, BACKENDS)
+    check_choice("--plant", args.plant, PLANTS)
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     if args.scheduler is not None and args.backend != "dask":
