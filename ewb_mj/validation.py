@@ -24,8 +24,8 @@ case is seeded, so two runs give identical metrics.
 from __future__ import annotations
 
 import math
+import multiprocessing
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -318,6 +318,10 @@ def _cases(p: BrakeParameters, cfg: CampaignConfig) -> list[tuple[str, tuple, di
     return cases
 
 
+def _run_indexed(item: tuple[int, tuple[str, tuple, dict]]) -> tuple[int, list[dict]]:
+    return item[0], _run_case(item[1])
+
+
 def _run_case(item: tuple[str, tuple, dict]) -> list[dict]:
     name, args, kwargs = item
     func = {"compare_linearisation": compare_linearisation, "open_loop_chirp": open_loop_chirp,
@@ -341,19 +345,19 @@ def run_campaign(p: BrakeParameters, cfg: CampaignConfig, progress: Callable[[It
     cost = {"compare_linearisation": 1.0, "open_loop_chirp": 3.0, "closed_loop_case": 8.0}
     order = sorted(range(len(cases)), key=lambda i: -cost[cases[i][0]] * (2.5 if "stop" in cases[i][1] else 1.0))
     done: dict[int, list[dict]] = {}
-    pool = ProcessPoolExecutor(max_workers=n_workers)
+    pool = multiprocessing.get_context("fork").Pool(processes=n_workers)
     try:
-        futures = {pool.submit(_run_case, cases[i]): i for i in order}
-        for future in wrap(as_completed(futures), total=len(cases)):
-            done[futures[future]] = future.result()
+        items = [(i, cases[i]) for i in order]
+        for i, rows in wrap(pool.imap_unordered(_run_indexed, items), total=len(cases)):
+            done[i] = rows
+        pool.close()
     except BaseException:
-        # An interrupt (SIGINT/SIGTERM) or a failed case: drop the queued cases
-        # and stop the workers now rather than after the whole queue.
-        pool.shutdown(wait=False, cancel_futures=True)
-        for proc in list(getattr(pool, "_processes", {}).values()):
-            proc.terminate()
+        # An interrupt (SIGINT/SIGTERM) or a failed case: stop the workers now
+        # rather than after the whole queue; nothing has been written yet.
+        pool.terminate()
         raise
-    pool.shutdown()
+    finally:
+        pool.join()
     for i in range(len(cases)):
         results.extend(done[i])
     return results

@@ -98,3 +98,17 @@ def test_campaign_is_reproducible(params, tmp_path):
     b = write_report(second, tmp_path / "b", "tiny")
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
     assert (tmp_path / "a" / "metrics.json").read_bytes() == (tmp_path / "b" / "metrics.json").read_bytes()
+
+
+def test_interrupt_leaves_nothing_half_written(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "v"
+    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj.cli", "validate", "--quick", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(5.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert not [p for p in out.rglob("*") if p.is_file()]

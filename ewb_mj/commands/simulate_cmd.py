@@ -64,6 +64,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
     p.add_argument("--rerun", metavar="FILE.rrd", type=Path, default=None,
                    help="also write a Rerun recording of batch member 0 (mujoco plant)")
+    p.add_argument("--spawn", action="store_true",
+                   help="open a Rerun viewer and stream to it (with --rerun the file is written too; without a "
+                        "display, --rerun's file only)")
+    p.add_argument("--exaggeration", type=finite_float, default=20.0,
+                   help="Rerun: translation exaggeration of wedge, pads, caliper, nut and rod (1 = true scale)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--demand-file", metavar="FILE.csv", type=Path, default=None,
                    help="force-demand profile replacing the scenario's: CSV with header t_s,demand_n")
@@ -100,6 +105,15 @@ def check_arguments(args: argparse.Namespace, force_range_n: float) -> None:
         raise UsageError("--model: needs --plant mujoco")
     if getattr(args, "fail_safe", False) and not args.scenario.startswith("power-loss"):
         raise UsageError(f"--fail-safe: only for the power-loss scenario, not {args.scenario!r}")
+    if getattr(args, "spawn", False):
+        if args.plant != "mujoco":
+            raise UsageError("--spawn: needs --plant mujoco (the recording draws the multibody model)")
+        from viz.recorder import viewer_available
+
+        if args.rerun is None and not viewer_available():
+            raise UsageError("--spawn: no display for a Rerun viewer here; give --rerun FILE.rrd to save instead")
+    if not getattr(args, "exaggeration", 1.0) > 0:
+        raise UsageError(f"--exaggeration: must be > 0, got {args.exaggeration:g}")
     if args.rerun is not None:
         if args.plant != "mujoco":
             raise UsageError("--rerun: needs --plant mujoco (the recording draws the multibody model)")
@@ -254,16 +268,18 @@ def run(args: argparse.Namespace) -> int:
     on_sample = None
     diverged = None
     try:
-        if args.rerun is not None:
+        if args.rerun is not None or args.spawn:
             from viz.recorder import RerunRecorder
 
             from ..mujoco_plant import compile_model
 
-            fd, rrd_tmp = tempfile.mkstemp(dir=args.rerun.parent if str(args.rerun.parent) else ".",
-                                           prefix=f".{args.rerun.name}.", suffix=".tmp.rrd")
-            os.close(fd)
-            recorder = RerunRecorder(Path(rrd_tmp), params, compile_model(params, model_path=args.model),
-                                     scalar_rate_hz=1000.0)
+            if args.rerun is not None:
+                fd, rrd_tmp = tempfile.mkstemp(dir=args.rerun.parent if str(args.rerun.parent) else ".",
+                                               prefix=f".{args.rerun.name}.", suffix=".tmp.rrd")
+                os.close(fd)
+            recorder = RerunRecorder(Path(rrd_tmp) if rrd_tmp else None, params,
+                                     compile_model(params, model_path=args.model), exaggeration=args.exaggeration,
+                                     spawn=args.spawn, scalar_rate_hz=1000.0)
             recorder.log_static()
             on_sample = rerun_hook(recorder)
         try:
@@ -298,6 +314,9 @@ def run(args: argparse.Namespace) -> int:
         write_atomic(out_dir / name, text)
     write_atomic(out_dir / "summary.json", dumps(output.summary) + "\n")
     if rrd_tmp is not None:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(rrd_tmp, 0o666 & ~umask)  # mkstemp creates 0600
         os.replace(rrd_tmp, args.rerun)
     if diverged is not None:
         sys.stderr.write(f"ewb-mj simulate: error: {diverged} (partial series written to "
