@@ -56,7 +56,7 @@ def continuous_poles(a_discrete: np.ndarray, dt_s: float) -> np.ndarray:
 
 
 def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
-                        eps: float = 1e-8) -> MultibodyLinearisation:
+                        eps: float = 1e-8, settle_time_s: float | None = None) -> MultibodyLinearisation:
     """Settle the multibody model at a clamp force, then linearise one step.
 
     Parameters
@@ -65,11 +65,16 @@ def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_for
     mu : friction coefficient.
     direction : ``"forward"`` or ``"backward"``.
     clamp_force_n : operating point, N (must be holdable).
-    eps : finite-difference step. It must stay well below the contacts' penetration
+    eps : finite-difference step.
+    settle_time_s : simulated time to bring the force up and settle (default:
+        0.6 s, longer above 20 kN). It must stay well below the contacts' penetration
         (0.1 to 0.5 um): a 1e-6 step opens them and doubles the slow pole.
     """
     sign = direction_sign(direction)
-    plant, _, settled = settle_plant(p, mu, direction, clamp_force_n)
+    if settle_time_s is None:
+        # Large forces need long motor travel near the voltage limit: more time.
+        settle_time_s = max(0.6, 0.6 * clamp_force_n / 20e3)
+    plant, _, settled = settle_plant(p, mu, direction, clamp_force_n, settle_time_s)
     if not settled:
         raise RuntimeError(f"the multibody model did not settle at {clamp_force_n:g} N, mu = {mu:g}, {direction}")
     m, d = plant.model, plant.data[0]

@@ -34,7 +34,7 @@ def _finite_min(values) -> float:
 
 def summarise(results: list[dict]) -> dict:
     """The headline figures and the checks of the issue, from the case results."""
-    lin = [r for r in results if r["kind"] == "linearisation" and r.get("holdable")]
+    lin = [r for r in results if r["kind"] == "linearisation" and r.get("holdable") and r.get("settled", True)]
     base_lin = [r for r in lin if r["direction"] == "forward" and r["law"] == "linear"]
     closed = [r for r in results if r["kind"] == "closed_loop"]
     base_closed = [r for r in closed if r["effect"] == "baseline" and r["direction"] == "forward"]
@@ -142,7 +142,7 @@ def _plots(results: list[dict], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     names = []
-    lin = [r for r in results if r["kind"] == "linearisation" and r.get("holdable")]
+    lin = [r for r in results if r["kind"] == "linearisation" and r.get("holdable") and r.get("settled", True)]
     rep = next((r for r in lin if r["direction"] == "forward" and r["law"] == "linear" and r["mu"] == 0.4), None)
     if rep is not None:
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
@@ -290,9 +290,10 @@ def _markdown(metrics: dict, plots: list[str]) -> str:
     ]
     for r in cases:
         if r["kind"] == "linearisation":
-            if not r.get("holdable"):
+            if not r.get("holdable") or not r.get("settled", True):
+                why = "not holdable" if not r.get("holdable") else "did not settle"
                 lines.append(f"| {r['direction']} | {r['law']} | {r['force_n'] / 1e3:g} | {r['mu']:g} | "
-                             "not holdable | - | - | - | - | - |")
+                             f"{why} | - | - | - | - | - |")
                 continue
             lines.append(f"| {r['direction']} | {r['law']} | {r['force_n'] / 1e3:g} | {r['mu']:g} | "
                          f"{_fmt(r['real_pole_reduced_rad_s'])} | {_fmt(r['real_pole_error_rad_s'], '.3f')} | "

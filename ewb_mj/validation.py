@@ -146,7 +146,10 @@ def compare_linearisation(p: BrakeParameters, mu: float, direction: str, force_n
     case = {"kind": "linearisation", "mu": mu, "direction": direction, "force_n": force_n, "law": law}
     if force_n > max_holdable_force_n(pc, mu, direction):
         return {**case, "holdable": False}
-    lin = linearise_multibody(pc, mu, direction, force_n)
+    try:
+        lin = linearise_multibody(pc, mu, direction, force_n)
+    except RuntimeError as exc:  # the rig servo could not hold it still: reported, not compared
+        return {**case, "holdable": True, "settled": False, "note": str(exc)}
     red = reduced_model(pc, mu, direction, force_n)
     red_poles = red.poles[np.argsort(np.abs(red.poles))][:3]
     mb_poles = lin.poles
@@ -164,6 +167,7 @@ def compare_linearisation(p: BrakeParameters, mu: float, direction: str, force_n
     return {
         **case,
         "holdable": True,
+        "settled": True,
         "real_pole_reduced_rad_s": float(red_poles[0].real) if abs(red_poles[0].imag) < 1e-9 else float("nan"),
         "slow_pole_error_max_pct": 100.0 * float(max(errors)),
         "real_pole_error_pct": 100.0 * float(errors[0]),
