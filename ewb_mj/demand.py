@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 from .scenarios import Profile, Scenario
+from .userfiles import read_user_text
 
 __all__ = ["DemandFileError", "read_demand_csv", "with_demand", "HEADER"]
 
@@ -70,16 +71,7 @@ def read_demand_csv(path: str | Path, force_range_n: float) -> Profile:
         a demand outside ``[0, force_range_n]``.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DemandFileError(f"{path}: no such demand file") from None
-    except IsADirectoryError:
-        raise DemandFileError(f"{path}: is a directory, not a demand file") from None
-    except UnicodeDecodeError:
-        raise DemandFileError(f"{path}: not a text (UTF-8) file") from None
-    except OSError as exc:
-        raise DemandFileError(f"{path}: cannot read ({exc.strerror})") from None
+    text = read_user_text(path, "demand file", DemandFileError)
     lines = [(i, line.strip()) for i, line in enumerate(text.splitlines(), start=1)]
     lines = [(i, line) for i, line in lines if line and not line.startswith("#")]
     if not lines:

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..params import BrakeParameters, nominal_parameters
+from ..userfiles import read_user_text
 
 __all__ = ["UsageError", "add_params_options", "params_from_args", "read_params_file", "finite_float", "write_atomic",
            "prepare_out_dir"]
@@ -107,16 +108,7 @@ def _validated(changes: dict[str, Any], source: str) -> BrakeParameters:
 def read_params_file(path: Path) -> dict[str, Any]:
     """The fields of a TOML parameter file, coerced and checked field by field (not yet as a set)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UsageError(f"{path}: no such parameter file") from None
-    except IsADirectoryError:
-        raise UsageError(f"{path}: is a directory, not a parameter file") from None
-    except UnicodeDecodeError:
-        raise UsageError(f"{path}: not a text (UTF-8) file") from None
-    except OSError as exc:
-        raise UsageError(f"{path}: cannot read ({exc.strerror})") from None
+    text = read_user_text(path, "parameter file", UsageError)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
