@@ -56,7 +56,8 @@ def continuous_poles(a_discrete: np.ndarray, dt_s: float) -> np.ndarray:
 
 
 def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
-                        eps: float = 1e-8, settle_time_s: float | None = None) -> MultibodyLinearisation:
+                        eps: float = 1e-9, eps_velocity: float = 1e-6,
+                        settle_time_s: float | None = None) -> MultibodyLinearisation:
     """Settle the multibody model at a clamp force, then linearise one step.
 
     Parameters
@@ -65,7 +66,13 @@ def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_for
     mu : friction coefficient.
     direction : ``"forward"`` or ``"backward"``.
     clamp_force_n : operating point, N (must be holdable).
-    eps : finite-difference step.
+    eps : finite-difference step of the positions. It must stay well below the
+        contacts' penetration (0.1 to 0.5 um): a 1e-6 step opens them and doubles
+        the slow pole.
+    eps_velocity : step of the velocities, the current and the controls. A step
+        as small as ``eps`` drowns their columns in round-off: with 1e-8 for all
+        states the self-energising pole near mu = tan(alpha) moved by 0.5 rad/s
+        from one force to the next; with (1e-9, 1e-6) it is steady to 0.005.
     settle_time_s : simulated time to bring the force up and settle (default:
         0.6 s, longer above 20 kN). It must stay well below the contacts' penetration
         (0.1 to 0.5 um): a 1e-6 step opens them and doubles the slow pole.
@@ -84,7 +91,14 @@ def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_for
     B = np.zeros((nx, nu))
     C = np.zeros((ns, nx))
     D = np.zeros((ns, nu))
-    mujoco.mjd_transitionFD(m, d, eps, True, A, B, C, D)
+    # Two centred differences: the position columns with the small step, the
+    # velocity, activation and control columns with the larger one.
+    mujoco.mjd_transitionFD(m, d, eps_velocity, True, A, B, C, D)
+    a_pos = np.zeros((nx, nx))
+    c_pos = np.zeros((ns, nx))
+    mujoco.mjd_transitionFD(m, d, eps, True, a_pos, None, c_pos, None)
+    A[:, : m.nv] = a_pos[:, : m.nv]
+    C[:, : m.nv] = c_pos[:, : m.nv]
 
     act = {n: m.actuator(n).id for n in ("motor", "pad_inner_friction", "pad_outer_friction", "screw_loss")}
     touch = [m.sensor(n).adr[0] for n in ("pad_inner_normal_force", "pad_outer_normal_force")]

@@ -16,6 +16,9 @@ __all__ = ["summarise", "write_report", "FIT_REGION_PCT"]
 
 #: The operating region is where the reduced model's closed-loop force fit stays above this, %.
 FIT_REGION_PCT = 90.0
+#: Closed-loop scenarios that count as small signals for the baseline check (10 kN steps across
+#: mu, the 1-5-1 kN steps); the 40 kN step and the 15 kN ramp are reported as large signals.
+SMALL_SIGNAL_SCENARIOS = ("mu-sweep", "step", "steps-1-5-1kN")
 
 
 def _public(row: dict) -> dict:
@@ -37,7 +40,8 @@ def summarise(results: list[dict]) -> dict:
     lin = [r for r in results if r["kind"] == "linearisation" and r.get("holdable") and r.get("settled", True)]
     base_lin = [r for r in lin if r["direction"] == "forward" and r["law"] == "linear"]
     closed = [r for r in results if r["kind"] == "closed_loop"]
-    base_closed = [r for r in closed if r["effect"] == "baseline" and r["direction"] == "forward"]
+    base_closed = [r for r in closed if r["effect"] == "baseline" and r["direction"] == "forward"
+                   and r["scenario"] in SMALL_SIGNAL_SCENARIOS]
     region_rows = [r for r in closed if r["effect"] in ("baseline", "region")]
     nonlin = [r for r in closed if r["effect"] not in ("baseline", "region")]
     summary = {
@@ -277,7 +281,8 @@ def _markdown(metrics: dict, plots: list[str]) -> str:
         f"{ok(checks['magnitude_within_1_db_to_50_hz'])} |",
         f"| frequency response phase, 0.1 to 50 Hz | {_fmt(s['baseline_phase_error_max_deg_50hz'])} deg | <= 10 deg | "
         f"{ok(checks['phase_within_10_deg_to_50_hz'])} |",
-        f"| closed-loop force fit, every controller and mu | {_fmt(s['baseline_closed_loop_force_fit_min_pct'])} % "
+        f"| closed-loop force fit, every controller and mu (10 kN and 1-5-1 kN steps) | "
+        f"{_fmt(s['baseline_closed_loop_force_fit_min_pct'])} % "
         f"| >= 95 % | {ok(checks['closed_loop_force_fit_at_least_95_pct'])} |",
         "",
         f"**Operating region (force fit >= {FIT_REGION_PCT:.0f} %):** {s['region_statement']}",
