@@ -115,9 +115,8 @@ def _region_statement(region: list[dict], losses: list[dict]) -> str:
     below = sorted({row["effect"] for row in losses if row["fit_force_pct"] < FIT_REGION_PCT})
     text = "; ".join(parts) + "."
     if below:
-        text += (" Outside it (linear caliper, ideal screw assumed by the reduced model): "
-                 + ", ".join(below) + " drop the force fit below "
-                 + f"{FIT_REGION_PCT:.0f} %.")
+        text += (" Outside it, with the reduced model's linear caliper and ideal screw, the force fit falls below "
+                 f"{FIT_REGION_PCT:.0f} % with: " + ", ".join(below) + ".")
     return text
 
 
