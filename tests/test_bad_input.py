@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import run_main
 from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 
-from ewb_mj.cli import main
 from ewb_mj.commands.common import write_atomic
 from ewb_mj.metrics import read_timeseries_csv
 from ewb_mj.params import nominal_parameters
@@ -35,12 +35,7 @@ NO_SHRINK = (Phase.explicit, Phase.reuse, Phase.generate)
 NOMINAL = nominal_parameters()
 
 
-def _main(argv: list[str], capsys) -> tuple[int, str]:
-    try:
-        rc = main(argv)
-    except SystemExit as exc:  # argparse's own errors
-        rc = int(exc.code)
-    return rc, capsys.readouterr().err
+_main = run_main
 
 
 def _simulate(extra: list[str], out: Path, capsys, *, plant: str = "linear", controller: str = "state-feedback",

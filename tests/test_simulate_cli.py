@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_helpers import run_main
 
 from ewb_mj.cli import main
 from ewb_mj.metrics import read_timeseries_csv
@@ -23,13 +24,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
                           cwd=ROOT, timeout=120)
 
 
-def _main(argv: list[str], capsys) -> tuple[int, str]:
-    """Run the CLI in this process: (exit code, stderr)."""
-    try:
-        rc = main(argv)
-    except SystemExit as exc:  # argparse's own errors
-        rc = int(exc.code)
-    return rc, capsys.readouterr().err
+_main = run_main
 
 
 def test_simulate_writes_timeseries_and_summary(tmp_path, capsys):
