@@ -48,9 +48,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
+import numba
 import numpy as np
 from scipy.signal import cont2discrete, place_poles
 
+from ewb_mj.native_loop import NativeParts
 from ewb_mj.params import BrakeParameters
 from ewb_mj.plant import Measurement
 from ewb_mj.reduced import reduced_model, static_operating_point
@@ -140,6 +142,97 @@ def _interp_rows(x: np.ndarray, sign: np.ndarray, grid: np.ndarray, tables: dict
     return np.where(sign >= 0, fwd, bwd)
 
 
+# --- compiled inner loops -------------------------------------------------------------------
+# The base-rate parts of the cascade (observer, rate loop, current loop) are numba kernels
+# over the batch, updating the controller's arrays in place: the one implementation, called
+# by CascadedController.update and by the compiled closed loop (ewb_mj.native_loop) alike.
+
+#: Rows of the controller's float state array (shape (len, B)) shared with the kernels.
+INNER_ROWS = ("force_sum_n", "rate_demand_rad_s", "current_ff_a", "accel_ff_a", "rate_integral_a",
+              "current_demand_a", "voltage_v")
+_FORCE_SUM, _RATE_DEMAND, _CURRENT_FF, _ACCEL_FF, _RATE_INTEGRAL, _CURRENT_DEMAND, _VOLTAGE = range(7)
+
+
+@numba.njit(cache=True)
+def observer_update(state, predicted, ad, bd, gain, angle_rad, current_a):  # pragma: no cover
+    """Speed observer, one sample for a batch: correct the prediction with the encoder
+    angle, then predict the next sample with the current (``state``, ``predicted``: (3, B))."""
+    for b in range(state.shape[1]):
+        p0, p1, p2 = predicted[0, b], predicted[1, b], predicted[2, b]
+        e = angle_rad[b] - p0
+        x0, x1, x2 = p0 + gain[0] * e, p1 + gain[1] * e, p2 + gain[2] * e
+        state[0, b], state[1, b], state[2, b] = x0, x1, x2
+        i = current_a[b]
+        predicted[0, b] = ad[0, 0] * x0 + ad[0, 1] * x1 + ad[0, 2] * x2 + bd[0] * i
+        predicted[1, b] = ad[1, 0] * x0 + ad[1, 1] * x1 + ad[1, 2] * x2 + bd[1] * i
+        predicted[2, b] = ad[2, 0] * x0 + ad[2, 1] * x1 + ad[2, 2] * x2 + bd[2] * i
+
+
+@numba.njit(cache=True)
+def current_loop_update(integral_v, saturated, gains, demand_a, current_a, speed_rad_s, voltage_v):  # pragma: no cover
+    """PI current loop, one sample for a batch: back-EMF feed-forward, +-U_bat clip and
+    conditional integration (no integration that would drive further into the limit).
+    ``gains``: ``(kp, ki dt, k_M, U_bat)``; the voltage is written into ``voltage_v``."""
+    kp, ki_dt, k_emf, limit = gains[0], gains[1], gains[2], gains[3]
+    for b in range(integral_v.shape[0]):
+        error = demand_a[b] - current_a[b]
+        unclipped = kp * error + integral_v[b] + k_emf * speed_rad_s[b]
+        voltage = min(max(unclipped, -limit), limit)
+        sat = voltage != unclipped
+        saturated[b] = sat
+        if not (sat and error * unclipped > 0.0):
+            integral_v[b] = min(max(integral_v[b] + ki_dt * error, -2.0 * limit), 2.0 * limit)
+        voltage_v[b] = voltage
+
+
+@numba.njit(cache=True)
+def rate_loop_update(rows, rate_limited, current_saturated, speed_rad_s, load_torque_nm, gains):  # pragma: no cover
+    """PI rate loop with the observer's load torque fed forward, one sample for a batch.
+    ``rows``: the :data:`INNER_ROWS` array; ``gains``: ``(kp, ki T_rate, load compensation c, k_M, I_max)``."""
+    kp, ki_t, c, k_m, limit = gains[0], gains[1], gains[2], gains[3], gains[4]
+    for b in range(rows.shape[1]):
+        error = rows[_RATE_DEMAND, b] - speed_rad_s[b]
+        # Disturbance feed-forward: the observer's load torque (wedge, screw) cancelled at the motor.
+        load_ff = (-c / k_m) * load_torque_nm[b]
+        unclipped = (kp * error + rows[_RATE_INTEGRAL, b] + (1.0 - c) * rows[_CURRENT_FF, b]
+                     + rows[_ACCEL_FF, b] + load_ff)
+        demand = min(max(unclipped, -limit), limit)
+        limited = demand != unclipped or current_saturated[b]
+        rate_limited[b] = limited
+        # Conditional integration under current or voltage limiting.
+        if not (limited and error * unclipped > 0.0):
+            rows[_RATE_INTEGRAL, b] = min(max(rows[_RATE_INTEGRAL, b] + ki_t * error, -limit), limit)
+        rows[_CURRENT_DEMAND, b] = demand
+
+
+@numba.njit(cache=True)
+def cascaded_before_force_loop(k, inner, angle_rad, current_a, force_n):  # pragma: no cover
+    """Base sample ``k``, the part before the force loop: observer update and the force
+    reading's decimation sum (``inner``: :meth:`CascadedController.inner_arrays`)."""
+    rows, counts = inner[5], inner[6]
+    observer_update(inner[0], inner[1], inner[2], inner[3], inner[4], angle_rad, current_a)
+    for b in range(rows.shape[1]):
+        rows[_FORCE_SUM, b] += force_n[b]
+    counts[0] += 1
+
+
+@numba.njit(cache=True)
+def cascaded_after_force_loop(k, inner, current_a, voltage_v, current_demand_a):  # pragma: no cover
+    """Base sample ``k``, the part after the force loop: the rate loop (every ``n_rate``
+    samples) and the current loop (every ``n_current``); the voltage goes into ``voltage_v``,
+    the current demand into ``current_demand_a``."""
+    state, rows, counts, rate_limited = inner[0], inner[5], inner[6], inner[7]
+    integral_v, saturated, rate_gains, current_gains = inner[8], inner[9], inner[10], inner[11]
+    if k % counts[1] == 0:
+        rate_loop_update(rows, rate_limited, saturated, state[1], state[2], rate_gains)
+    if k % counts[2] == 0:
+        current_loop_update(integral_v, saturated, current_gains, rows[_CURRENT_DEMAND], current_a, state[1],
+                            rows[_VOLTAGE])
+    for b in range(rows.shape[1]):
+        voltage_v[b] = rows[_VOLTAGE, b]
+        current_demand_a[b] = rows[_CURRENT_DEMAND, b]
+
+
 class SpeedObserver:
     """Luenberger observer of motor angle, speed and load torque from encoder and current.
 
@@ -158,37 +251,28 @@ class SpeedObserver:
         gain = place_poles(ad.T, (c @ ad).T, poles).gain_matrix.T  # (3, 1)
         # Column layout (3, B): one column per simulation.
         self._ad, self._bd, self._gain = ad.copy(), bd.copy(), gain.copy()
+        self._bd_vector, self._gain_vector = bd[:, 0].copy(), gain[:, 0].copy()
         self.state = np.zeros((3, 0))
         self._predicted = self.state
 
     def reset(self, angle_rad: np.ndarray) -> None:
+        """Start at rest at the given angle (the arrays are reallocated only for a new batch size)."""
         b = len(angle_rad)
-        self.state = np.zeros((3, b))
+        if self.state.shape[1] != b:
+            self.state = np.zeros((3, b))
+            self._predicted = np.zeros((3, b))
+        self.state[:] = 0.0
         self.state[0] = angle_rad
-        self._predicted = self.state.copy()
-        self._pred_one = (float(angle_rad[0]), 0.0, 0.0) if b == 1 else None
-        self._ad_one = self._ad.tolist()
-        self._bd_one = self._bd[:, 0].tolist()
-        self._gain_one = self._gain[:, 0].tolist()
+        self._predicted[:] = self.state
 
     def update(self, angle_rad: np.ndarray, current_a: np.ndarray) -> None:
         """Correct with the encoder angle of this sample, then predict the next with the current."""
-        if self.state.shape[1] == 1:  # one simulation: plain floats are ten times faster than numpy
-            self._update_one(float(angle_rad[0]), float(current_a[0]))
-            return
-        self.state = self._predicted + self._gain * (angle_rad - self._predicted[0])
-        self._predicted = self._ad @ self.state + self._bd * current_a
+        observer_update(*self.arrays, np.asarray(angle_rad, dtype=float), np.asarray(current_a, dtype=float))
 
-    def _update_one(self, angle_rad: float, current_a: float) -> None:
-        p0, p1, p2 = self._pred_one
-        g0, g1, g2 = self._gain_one
-        e = angle_rad - p0
-        x0, x1, x2 = p0 + g0 * e, p1 + g1 * e, p2 + g2 * e
-        a, bd = self._ad_one, self._bd_one
-        self._pred_one = (a[0][0] * x0 + a[0][1] * x1 + a[0][2] * x2 + bd[0] * current_a,
-                          a[1][0] * x0 + a[1][1] * x1 + a[1][2] * x2 + bd[1] * current_a,
-                          a[2][0] * x0 + a[2][1] * x1 + a[2][2] * x2 + bd[2] * current_a)
-        self.state = np.array([[x0], [x1], [x2]])
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """``(state, predicted, Ad, Bd, gain)`` for :func:`observer_update` (updated in place)."""
+        return self.state, self._predicted, self._ad, self._bd_vector, self._gain_vector
 
     @property
     def speed_rad_s(self) -> np.ndarray:
@@ -222,38 +306,20 @@ class CurrentLoop:
         self.voltage_limit_v = p.supply_voltage_v
         self.integral_v = np.zeros(0)
         self.saturated = np.zeros(0, dtype=bool)
+        #: ``(kp, ki dt, back-EMF constant, voltage limit)`` for :func:`current_loop_update`.
+        self.gains = np.array([self.kp_v_per_a, self._ki_dt, self.back_emf_v_s_per_rad, self.voltage_limit_v])
 
     def reset(self, batch_size: int) -> None:
         self.integral_v = np.zeros(batch_size)
         self.saturated = np.zeros(batch_size, dtype=bool)
 
+
     def update(self, current_demand_a: np.ndarray, current_a: np.ndarray, speed_rad_s: np.ndarray) -> np.ndarray:
         """One sample: return the motor voltage, V (clipped to +-U_bat)."""
-        if len(self.integral_v) == 1:  # one simulation: plain floats
-            return self._update_one(float(current_demand_a[0]), float(current_a[0]), float(speed_rad_s[0]))
-        error = current_demand_a - current_a
-        unclipped = self.kp_v_per_a * error + self.integral_v + self.back_emf_v_s_per_rad * speed_rad_s
-        limit = self.voltage_limit_v
-        voltage = np.minimum(np.maximum(unclipped, -limit), limit)
-        self.saturated = voltage != unclipped
-        # Conditional integration: no integration that would drive further into the limit.
-        integrate = ~(self.saturated & (error * unclipped > 0.0))
-        self.integral_v = np.minimum(np.maximum(self.integral_v + self._ki_dt * error * integrate, -2.0 * limit),
-                                     2.0 * limit)
+        voltage = np.empty(len(self.integral_v))
+        current_loop_update(self.integral_v, self.saturated, self.gains, np.asarray(current_demand_a, dtype=float),
+                            np.asarray(current_a, dtype=float), np.asarray(speed_rad_s, dtype=float), voltage)
         return voltage
-
-    def _update_one(self, demand_a: float, current_a: float, speed_rad_s: float) -> np.ndarray:
-        error = demand_a - current_a
-        integral = float(self.integral_v[0])
-        unclipped = self.kp_v_per_a * error + integral + self.back_emf_v_s_per_rad * speed_rad_s
-        limit = self.voltage_limit_v
-        voltage = min(max(unclipped, -limit), limit)
-        saturated = voltage != unclipped
-        if not (saturated and error * unclipped > 0.0):
-            integral = min(max(integral + self._ki_dt * error, -2.0 * limit), 2.0 * limit)
-        self.integral_v = np.array([integral])
-        self.saturated = np.array([saturated])
-        return np.array([voltage])
 
 
 class CascadedController(BrakeController):
@@ -316,28 +382,44 @@ class CascadedController(BrakeController):
     def reset(self, batch_size: int) -> None:
         super().reset(batch_size)
         b = self.batch_size
-        self._k = 0
+        #: Base samples done since the reset.
+        self.sample_index = 0
         self._initialised = False
         self.current_loop.reset(b)
         self.trajectory.reset(b)
         self.observer.reset(np.zeros(b))
         #: Allocated braking direction (+1 forward, -1 backward).
         self.direction_sign = np.ones(b)
-        #: Motor speed demand of the force loop, rad/s.
-        self.rate_demand_rad_s = np.zeros(b)
-        #: Motor current demand of the rate loop, A (after limiting).
-        self.current_demand_a = np.zeros(b)
-        self._current_ff_a = np.zeros(b)
-        self._accel_ff_a = np.zeros(b)
-        self._rate_integral_a = np.zeros(b)
+        #: The base-rate loops' float states (rows :data:`INNER_ROWS`), shape (7, B).
+        self._rows = np.zeros((len(INNER_ROWS), b))
+        #: ``(samples in the force sum, rate decimation, current decimation)``.
+        self._counts = np.array([0, self._n_rate, self._n_current], dtype=np.int64)
+        self._rate_limited = np.zeros(b, dtype=bool)
         self._force_integral_rad_s = np.zeros(b)
         self._force_filtered_n = np.zeros(b)
         self._derivative_state_n = np.zeros(b)
-        self._rate_limited = np.zeros(b, dtype=bool)
         self._opposite_s = np.zeros(b)
-        self._force_sum_n = np.zeros(b)
-        self._force_count = 0
-        self._voltage = np.zeros(b)
+        p, o = self.params, self.options
+        self._rate_gains = np.array([self.rate_kp_a_s_per_rad, self.rate_ki_a_per_rad * o.rate_period_s,
+                                     o.load_compensation, p.motor_torque_constant_nm_per_a, o.current_limit_a])
+
+    @property
+    def rate_demand_rad_s(self) -> np.ndarray:
+        """Motor speed demand of the force loop, rad/s."""
+        return self._rows[_RATE_DEMAND]
+
+    @property
+    def current_demand_a(self) -> np.ndarray:
+        """Motor current demand of the rate loop, A (after limiting)."""
+        return self._rows[_CURRENT_DEMAND]
+
+    def inner_arrays(self) -> tuple:
+        """The arrays the compiled base-rate loops read and update in place:
+        ``(observer state, predicted, Ad, Bd, gain, rows, counts, rate_limited,
+        current integral, current saturated, rate gains, current gains)``."""
+        cl = self.current_loop
+        return (*self.observer.arrays, self._rows, self._counts, self._rate_limited, cl.integral_v, cl.saturated,
+                self._rate_gains, cl.gains)
 
     # --- loops ----------------------------------------------------------------------------
     def _lookup(self, force_n: np.ndarray, sign: np.ndarray) -> np.ndarray:
@@ -410,54 +492,50 @@ class CascadedController(BrakeController):
         integrate = ~(guarded | limited | self._rate_limited | self.diagnosis_flag | released | moving)
         self._force_integral_rad_s = (self._force_integral_rad_s
                                       + (o.force_integral_zero_rad_s * dt) * p_part * integrate) * ~released
-        self.rate_demand_rad_s = sigma * phi_rate
+        self._rows[_RATE_DEMAND] = sigma * phi_rate
         # Current feed-forward: holding current at the nominal mu plus the acceleration torque.
-        self._current_ff_a = current_static
-        self._accel_ff_a = sigma * self._j_over_k * dphi_dforce * accel
-
-    def _rate_loop(self) -> None:
-        o = self.options
-        error = self.rate_demand_rad_s - self.observer.speed_rad_s
-        c = o.load_compensation
-        # Disturbance feed-forward: the observer's load torque (wedge, screw) cancelled at the motor.
-        load_ff = (-c / self.params.motor_torque_constant_nm_per_a) * self.observer.load_torque_nm
-        unclipped = (self.rate_kp_a_s_per_rad * error + self._rate_integral_a + (1.0 - c) * self._current_ff_a
-                     + self._accel_ff_a + load_ff)
-        limit = o.current_limit_a
-        demand = np.minimum(np.maximum(unclipped, -limit), limit)
-        self._rate_limited = (demand != unclipped) | self.current_loop.saturated
-        # Conditional integration under current or voltage limiting.
-        integrate = ~(self._rate_limited & (error * unclipped > 0.0))
-        self._rate_integral_a = np.minimum(np.maximum(
-            self._rate_integral_a + (self.rate_ki_a_per_rad * o.rate_period_s) * error * integrate, -limit), limit)
-        self.current_demand_a = demand
+        self._rows[_CURRENT_FF] = current_static
+        self._rows[_ACCEL_FF] = sigma * self._j_over_k * dphi_dforce * accel
 
     def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:
         m = measurement
         if not self._initialised:
-            self.observer.reset(np.asarray(m.motor_angle_rad, dtype=float))
-            self._derivative_state_n = np.asarray(m.clamp_force_n, dtype=float).copy()
-            direction = np.sign(np.asarray(m.wheel_direction, dtype=float))
-            self.direction_sign = np.where(direction < 0, -1.0, 1.0)
-            self._initialised = True
-        self.observer.update(m.motor_angle_rad, m.motor_current_a)
-        # Decimation filter of the force reading: the mean over one force-loop period.
-        self._force_sum_n = self._force_sum_n + m.clamp_force_n
-        self._force_count += 1
-        k = self._k
+            self.start(m)
+        k = self.sample_index
+        inner = self.inner_arrays()
+        current = np.asarray(m.motor_current_a, dtype=float)
+        cascaded_before_force_loop(k, inner, np.asarray(m.motor_angle_rad, dtype=float), current,
+                                   np.asarray(m.clamp_force_n, dtype=float))
         if k % self._n_force == 0:
-            demand = np.broadcast_to(np.asarray(demand_n, dtype=float), (self.batch_size,))
-            force = self._force_sum_n / self._force_count
-            self._force_sum_n = np.zeros(self.batch_size)
-            self._force_count = 0
-            self._force_loop(t_s, demand, force, m.wheel_direction)
-        if k % self._n_rate == 0:
-            self._rate_loop()
-        if k % self._n_current == 0:
-            self._voltage = self.current_loop.update(self.current_demand_a, m.motor_current_a,
-                                                     self.observer.speed_rad_s)
-        self._k = k + 1
-        return self._voltage
+            self.outer_sample(t_s, demand_n, m.wheel_direction)
+        voltage = np.empty(self.batch_size)
+        cascaded_after_force_loop(k, inner, current, voltage, np.empty(self.batch_size))
+        self.sample_index = k + 1
+        return voltage
+
+    def start(self, measurement: Measurement) -> None:
+        """Initialise on the first measurement: the observer at the encoder angle, the
+        derivative filter at the force reading, the direction from the wheel."""
+        m = measurement
+        self.observer.reset(np.asarray(m.motor_angle_rad, dtype=float))
+        self._derivative_state_n = np.asarray(m.clamp_force_n, dtype=float).copy()
+        direction = np.sign(np.asarray(m.wheel_direction, dtype=float))
+        self.direction_sign = np.where(direction < 0, -1.0, 1.0)
+        self._initialised = True
+
+    def native_parts(self) -> NativeParts:
+        """The compiled base-rate loops for :mod:`ewb_mj.native_loop`."""
+        return NativeParts(cascaded_before_force_loop, cascaded_after_force_loop, self.inner_arrays(),
+                           self._n_force)
+
+    def outer_sample(self, t_s: float, demand_n: np.ndarray, wheel_direction: np.ndarray) -> None:
+        """The force loop's sample at ``t_s`` on the decimated force reading (the mean of the
+        readings since the last sample; the sum is restarted)."""
+        demand = np.broadcast_to(np.asarray(demand_n, dtype=float), (self.batch_size,))
+        force = self._rows[_FORCE_SUM] / self._counts[0]
+        self._rows[_FORCE_SUM] = 0.0
+        self._counts[0] = 0
+        self._force_loop(t_s, demand, force, wheel_direction)
 
     @property
     def motor_speed_estimate_rad_s(self) -> np.ndarray:

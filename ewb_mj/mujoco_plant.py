@@ -32,6 +32,7 @@ import mujoco
 import numpy as np
 
 from .builder import caliper_mjcf
+from .native import advance_caliper
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement
 
@@ -179,6 +180,21 @@ class MujocoPlant(BrakePlant):
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
         self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
         self._bridge_q = self._q["caliper_bridge"]
+        # First-order lag of the normal force seen by the friction law: it keeps the
+        # explicit friction from feeding the stiff contacts' kHz modes (the wedge
+        # lifting off the backward flank went unstable without it); unit DC gain,
+        # so mu F_N holds exactly in steady state.
+        lag = min(1.0, m.opt.timestep / params.pad_friction_lag_s)
+        self._index = np.array([*self._touch, *self._slip, *self._fric_act, self._screw, self._loss_act,
+                                self._motor_act, self._v["spindle_rotation"], self.substeps,
+                                int(self._use_efficiency)], dtype=np.int64)
+        self._config = np.array([lag, params.pad_slip_regularisation_m_s, params.screw_friction_regularisation_rad_s,
+                                 m.tendon_stiffness[self._screw], m.tendon_damping[self._screw], self._ratio,
+                                 self._loss_drive, self._loss_back])
+        # Views of each simulation's arrays for the compiled step (they stay valid: MuJoCo
+        # never reallocates them).
+        self._views = [(mb._address, d._address, d.ctrl, d.sensordata, d.ten_velocity, d.ten_length, d.qvel,
+                        mb.actuator_biasprm) for mb, d in zip(self.models, self.data)]
         self.reset()
 
     # --- interface --------------------------------------------------------------------
@@ -223,48 +239,14 @@ class MujocoPlant(BrakePlant):
             d.ctrl[self._disc_act] = w
 
     def _advance(self, motor_voltage_v: np.ndarray) -> None:
-        m = self.model
-        v_reg = self.params.pad_slip_regularisation_m_s
-        w_reg = self.params.screw_friction_regularisation_rad_s
-        k_ax, d_ax = m.tendon_stiffness[self._screw], m.tendon_damping[self._screw]
-        sdof = self._v["spindle_rotation"]
-        ti, to = self._touch
-        si, so = self._slip
-        fi, fo = self._fric_act
-        screw, loss_act, motor = self._screw, self._loss_act, self._motor_act
-        filt = self._normal_filtered
-        # First-order lag of the normal force seen by the friction law: it keeps the
-        # explicit friction from feeding the stiff contacts' kHz modes (the wedge
-        # lifting off the backward flank went unstable without it); unit DC gain,
-        # so mu F_N holds exactly in steady state.
-        lag = min(1.0, m.opt.timestep / self.params.pad_friction_lag_s)
-        use_eff = self._use_efficiency
-        friction = self.pad_friction_n
-        for b, (mb, d) in enumerate(zip(self.models, self.data)):
-            d.ctrl[motor] = motor_voltage_v[b]
-            mu = self.friction_coefficient[b]
-            fb = filt[b]
-            bias = mb.actuator_biasprm
-            for _ in range(self.substeps):
-                fb[0] += lag * (d.sensordata[ti] - fb[0])
-                fb[1] += lag * (d.sensordata[to] - fb[1])
-                # Coulomb law F = mu N tanh(v_slip / v_reg), v_slip = -v_tendon, linearised
-                # in the step: its slope -c goes into the actuator's implicit bias and
-                # the control carries F + c v_tendon, so the force is F at v_tendon.
-                for k, (act, ten) in enumerate(((fi, si), (fo, so))):
-                    v_t = d.ten_velocity[ten]
-                    th = math.tanh(-v_t / v_reg)
-                    c = mu * fb[k] * (1.0 - th * th) / v_reg
-                    bias[act, 2] = -c
-                    d.ctrl[act] = mu * fb[k] * th + c * v_t
-                    friction[b, k] = mu * fb[k] * th
-                if use_eff:
-                    f_ax = k_ax * d.ten_length[screw] + d_ax * d.ten_velocity[screw]
-                    omega = d.qvel[sdof]
-                    c = self._loss_drive if f_ax * omega > 0 else self._loss_back
-                    d.ctrl[loss_act] = -c * self._ratio * abs(f_ax) * math.tanh(omega / w_reg)
-                mujoco.mj_step(mb, d)
-            self.pad_normal_n[b] = (d.sensordata[ti], d.sensordata[to])
+        # The per-step work is compiled (ewb_mj.native.advance_caliper): the lagged
+        # normal forces, the Coulomb law with its slope in the actuator's implicit
+        # bias, the screw loss, mj_step.
+        for b, views in enumerate(self._views):
+            advance_caliper(*views, self._normal_filtered[b], self.pad_friction_n[b], self._index, self._config,
+                            float(motor_voltage_v[b]), float(self.friction_coefficient[b]))
+            d = self.data[b]
+            self.pad_normal_n[b] = (d.sensordata[self._touch[0]], d.sensordata[self._touch[1]])
         self._steps += 1
         self._check_divergence(full=self._steps % self._check_every == 0)
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .native import sensor_readings
 from .params import BrakeParameters
 
 __all__ = ["Measurement", "BrakePlant", "STATE_NAMES", "ForceSensor"]
@@ -57,8 +58,11 @@ class ForceSensor:
     def __init__(self, p: BrakeParameters, batch_size: int, seed: int | None = 0) -> None:
         self._p = p
         self._rng = np.random.default_rng(seed)
-        self._lsb_n = p.force_sensor_range_n / (2**p.force_sensor_bits - 1)
-        self._count_rad = 2.0 * np.pi / p.encoder_counts_per_rev
+        lsb_n = p.force_sensor_range_n / (2**p.force_sensor_bits - 1)
+        #: :data:`ewb_mj.native.SENSOR_CONFIG` of the compiled readings.
+        self.config = np.array([p.force_sensor_noise_std_n, p.current_sensor_noise_std_a, lsb_n,
+                                p.force_sensor_range_n, 2.0 * np.pi / p.encoder_counts_per_rev,
+                                p.wheel_speed_threshold_rad_s])
         self._b = batch_size
         #: A sensor fault can freeze the force reading (``None``: healthy).
         self.stuck_value_n: np.ndarray | None = None
@@ -74,18 +78,32 @@ class ForceSensor:
 
     def measure(self, clamp_force_n: np.ndarray, motor_angle_rad: np.ndarray, motor_current_a: np.ndarray,
                 disc_speed_rad_s: np.ndarray) -> Measurement:
-        p = self._p
-        noisy = clamp_force_n + self.noise_scale * p.force_sensor_noise_std_n * self._rng.standard_normal(self._b)
-        force = np.clip(np.round(noisy / self._lsb_n) * self._lsb_n, 0.0, p.force_sensor_range_n)
+        n = np.shape(clamp_force_n)[0]
+        noise = self.draw_noise(1)[0]
+        if n != self._b:  # a batch's common noise: one sample for every member
+            noise = np.repeat(noise, n, axis=1)
+        force, angle, current, direction = (np.empty(n) for _ in range(4))
+        sensor_readings(np.asarray(clamp_force_n, dtype=float), np.asarray(motor_angle_rad, dtype=float),
+                        np.asarray(motor_current_a, dtype=float), np.asarray(disc_speed_rad_s, dtype=float),
+                        noise[0], noise[1], float(self.noise_scale), self.config, force, angle, current, direction)
         if self.stuck_value_n is not None:
             force = self.stuck_value_n.copy()
-        angle = np.round(motor_angle_rad / self._count_rad) * self._count_rad
         if self.frozen_angle_rad is not None:
             angle = self.frozen_angle_rad.copy()
-        current = motor_current_a + p.current_sensor_noise_std_a * self._rng.standard_normal(self._b)
-        slow = np.abs(disc_speed_rad_s) < p.wheel_speed_threshold_rad_s
-        direction = np.sign(np.where(slow, 0.0, disc_speed_rad_s))
         return Measurement(force, angle, current, direction)
+
+    def draw_noise(self, samples: int) -> np.ndarray:
+        """Standard normal draws for ``samples`` readings, shape ``(samples, 2, B)`` (force, current).
+
+        One call for many samples gives the same numbers as as many single samples
+        (numpy's generators fill an array in order), so a compiled loop may draw in blocks.
+        """
+        return self._rng.standard_normal((samples, 2, self._b))
+
+    @property
+    def healthy(self) -> bool:
+        """No sensor fault injected."""
+        return self.stuck_value_n is None and self.frozen_angle_rad is None and self.noise_scale == 1.0
 
 
 class BrakePlant(ABC):

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .faults import FailSafeRelease, FaultInjector
+from .native_loop import native_eligible, run_native
 from .params import BrakeParameters
 from .plant import BrakePlant
 from .scenarios import Scenario
@@ -114,7 +115,7 @@ def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: di
 def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, duration_s: float | None = None,
                     record_every: int = 1, mu_resolution: float = 1e-3, on_sample: SampleHook | None = None,
                     progress: Callable[[int, int], None] | None = None,
-                    fail_safe: FailSafeRelease | None = None) -> dict[str, np.ndarray]:
+                    fail_safe: FailSafeRelease | None = None, native: bool = True) -> dict[str, np.ndarray]:
     """Run a scenario in closed loop; return the recorded time series.
 
     Parameters
@@ -134,6 +135,10 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     progress : called as ``progress(done_steps, total_steps)`` every 500 steps and at the end.
     fail_safe : the release mechanism of a scenario with ``fail_safe`` (None: the default
         :class:`ewb_mj.faults.FailSafeRelease`).
+    native : run compiled (:mod:`ewb_mj.native_loop`) where possible: one multibody
+        simulation, a controller with compiled inner loops (cascaded), a scenario without
+        changing mu, disc speed or faults, no ``on_sample``. Same series to the last bit;
+        False: always the Python loop.
 
     Returns
     -------
@@ -184,6 +189,16 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     demand = np.zeros(b)
     nan_current = np.full(b, np.nan)
     failsafe = scenario.fail_safe
+    if native and native_eligible(plant, controller, scenario, varying=varying, on_sample=on_sample,
+                                  fail_safe=failsafe):
+        try:
+            run_native(plant, controller, scenario, out, measurement, n_steps=n_steps, record_every=record_every,
+                       progress=progress)
+        except SimulationDiverged as exc:
+            exc.partial_series = _truncate(out, exc.partial_rows, controller)
+            raise
+        out["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
+        return out
     check_every = max(1, int(round(0.01 / dt)))
     for k in range(n_steps):
         t = k * dt

@@ -1,0 +1,122 @@
+"""Compiled (numba) kernels of the per-step work around MuJoCo, and ``mj_step`` callable from them.
+
+The multibody plant applies its pad friction and screw loss in the loop, once per
+physics step (:mod:`ewb_mj.mujoco_plant`), and the wheel control unit's sensors
+are sampled once per control period (:class:`ewb_mj.plant.ForceSensor`). Done in
+Python, that work costs ten times the physics; these kernels are the one
+implementation of it, called by the Python plant and by the compiled closed loop
+(:mod:`ewb_mj.native_loop`) alike.
+
+``mj_step`` is taken from the ``libmujoco`` shared library that the ``mujoco``
+package itself loads, so the compiled loop steps the very
+``mjModel`` and ``mjData`` the Python bindings hold (their ``_address``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numba
+import numpy as np
+from llvmlite import binding as llvm
+from numba.core import types
+
+__all__ = ["MJ_STEP", "PLANT_INDEX", "PLANT_CONFIG", "advance_caliper", "sensor_readings", "SENSOR_CONFIG"]
+
+
+def _load_mj_step():
+    """``mj_step(const mjModel*, mjData*)`` of the library the bindings use, for compiled code.
+
+    The library is made known to LLVM by name and ``mj_step`` declared as an
+    external symbol (addresses as 64-bit integers), so the kernels that call it
+    can be cached on disk.
+    """
+    folder = Path(mujoco.__file__).parent
+    candidates = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib")) \
+        + sorted(folder.glob("mujoco*.dll"))
+    if not candidates:
+        raise ImportError(f"no libmujoco shared library in {folder}")
+    llvm.load_library_permanently(str(candidates[0]))
+    return types.ExternalFunction("mj_step", types.void(types.int64, types.int64))
+
+
+#: ``mj_step`` for compiled code: ``MJ_STEP(model._address, data._address)``.
+MJ_STEP = _load_mj_step()
+
+#: Layout of the integer array ``index`` of :func:`advance_caliper` (addresses in the model).
+PLANT_INDEX = ("touch_inner", "touch_outer", "slip_inner", "slip_outer", "friction_inner", "friction_outer",
+               "screw_tendon", "screw_loss_actuator", "motor_actuator", "spindle_dof", "substeps",
+               "use_efficiency")
+#: Layout of the float array ``config`` of :func:`advance_caliper`.
+PLANT_CONFIG = ("lag", "pad_slip_regularisation_m_s", "screw_friction_regularisation_rad_s",
+                "axial_stiffness_n_per_m", "axial_damping_n_s_per_m", "screw_ratio_m_per_rad",
+                "loss_driving", "loss_backdriving")
+#: Layout of the float array ``config`` of :func:`sensor_readings`.
+SENSOR_CONFIG = ("force_sensor_noise_std_n", "current_sensor_noise_std_a", "force_lsb_n", "force_sensor_range_n",
+                 "encoder_count_rad", "wheel_speed_threshold_rad_s")
+
+
+@numba.njit(cache=True)
+def advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, qvel, biasprm,
+                    normal_filtered_n, pad_friction_n, index, config, motor_voltage_v, mu):  # pragma: no cover
+    """One control period of one caliper simulation: per physics step, the pad friction
+    law and the screw's efficiency loss as actuator controls, then ``mj_step``.
+
+    Parameters
+    ----------
+    model_ptr, data_ptr : ``mjModel`` / ``mjData`` addresses (``_address``).
+    ctrl, sensordata, ten_velocity, ten_length, qvel : the data's arrays (views).
+    biasprm : the model's ``actuator_biasprm`` (view; the friction's implicit slope is written there).
+    normal_filtered_n : (2,) lagged pad normal forces, N (state, updated in place).
+    pad_friction_n : (2,) pad friction forces of the last physics step, N (written).
+    index, config : :data:`PLANT_INDEX` / :data:`PLANT_CONFIG` layouts.
+    motor_voltage_v : motor terminal voltage, V.
+    mu : pad/disc friction coefficient.
+    """
+    lag, v_reg, w_reg = config[0], config[1], config[2]
+    k_ax, d_ax, ratio, loss_drive, loss_back = config[3], config[4], config[5], config[6], config[7]
+    ctrl[index[8]] = motor_voltage_v
+    for _ in range(index[10]):
+        # First-order lag of the normal force seen by the friction law (see MujocoPlant).
+        normal_filtered_n[0] += lag * (sensordata[index[0]] - normal_filtered_n[0])
+        normal_filtered_n[1] += lag * (sensordata[index[1]] - normal_filtered_n[1])
+        for k in range(2):
+            # Coulomb law F = mu N tanh(v_slip / v_reg), v_slip = -v_tendon, linearised in the
+            # step: its slope -c goes into the actuator's implicit bias and the control carries
+            # F + c v_tendon, so the force is F at v_tendon.
+            act = index[4 + k]
+            v_t = ten_velocity[index[2 + k]]
+            th = math.tanh(-v_t / v_reg)
+            c = mu * normal_filtered_n[k] * (1.0 - th * th) / v_reg
+            biasprm[act, 2] = -c
+            ctrl[act] = mu * normal_filtered_n[k] * th + c * v_t
+            pad_friction_n[k] = mu * normal_filtered_n[k] * th
+        if index[11]:
+            screw = index[6]
+            f_ax = k_ax * ten_length[screw] + d_ax * ten_velocity[screw]
+            omega = qvel[index[9]]
+            c = loss_drive if f_ax * omega > 0 else loss_back
+            ctrl[index[7]] = -c * ratio * abs(f_ax) * math.tanh(omega / w_reg)
+        MJ_STEP(model_ptr, data_ptr)
+
+
+@numba.njit(cache=True)
+def sensor_readings(clamp_force_n, motor_angle_rad, motor_current_a, disc_speed_rad_s, force_noise, current_noise,
+                    noise_scale, config, out_force_n, out_angle_rad, out_current_a, out_direction):  # pragma: no cover
+    """The wheel control unit's readings for a batch, written into the ``out_*`` arrays.
+
+    Clamp force: Gaussian noise (``noise_scale`` times its standard deviation; ``force_noise``
+    are standard normal draws), 10-bit quantisation, clipped to the range; motor angle:
+    encoder quantisation; current: Gaussian noise; wheel direction: the sign of the
+    disc speed, 0 below the wheel-speed sensor's threshold. ``config``: :data:`SENSOR_CONFIG`.
+    """
+    std_f, std_i, lsb, full, count, threshold = config[0], config[1], config[2], config[3], config[4], config[5]
+    for b in range(clamp_force_n.shape[0]):
+        noisy = clamp_force_n[b] + noise_scale * std_f * force_noise[b]
+        out_force_n[b] = min(max(np.rint(noisy / lsb) * lsb, 0.0), full)
+        out_angle_rad[b] = np.rint(motor_angle_rad[b] / count) * count
+        out_current_a[b] = motor_current_a[b] + std_i * current_noise[b]
+        w = disc_speed_rad_s[b]
+        out_direction[b] = 0.0 if abs(w) < threshold else np.sign(w)

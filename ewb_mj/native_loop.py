@@ -1,0 +1,212 @@
+"""The compiled closed loop: one multibody simulation and a controller's base-rate loops in numba.
+
+:func:`ewb_mj.runner.run_closed_loop` hands a run to :func:`run_native` when it
+can (:func:`native_eligible`): a single :class:`ewb_mj.mujoco_plant.MujocoPlant`
+simulation, a controller with compiled base-rate loops, a scenario whose mu,
+disc speed and faults do not change during the run, and no per-sample hook.
+Between two samples of the controller's outer loop, everything runs compiled:
+the controller's inner loops, the plant's pad friction and screw loss,
+``mj_step``, the divergence checks, the sensors and the recording of every
+column of :data:`ewb_mj.runner.COLUMNS`. Python takes over for the outer loop
+(e.g. the cascaded controller's 1 kHz force loop with its trajectory generator),
+as the paper's cascade lets the loops run at different sample times.
+
+The kernels are the same functions the Python path calls (:mod:`ewb_mj.native`,
+the controllers' kernels) and the sensor noise is the same random stream drawn
+in blocks, so both paths give the same series to the last bit.
+
+A controller offers its compiled loops through ``native_parts()`` returning
+:class:`NativeParts`, and has ``start(measurement)``, ``outer_sample(t_s,
+demand_n, wheel_direction)`` and a ``sample_index``; the attributes it logs
+(``trajectory_n``, ``diagnosis_flag``) may change only at outer samples.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from .native import advance_caliper, sensor_readings
+
+__all__ = ["NativeParts", "native_eligible", "run_native", "NATIVE_COLUMNS"]
+
+
+class NativeParts(NamedTuple):
+    """A controller's compiled base-rate loops.
+
+    Attributes
+    ----------
+    before_outer : ``before_outer(k, arrays, angle_rad, current_a, force_n)``: sample ``k``
+        up to the outer loop (numba function; the readings are arrays of shape (1,)).
+    after_outer : ``after_outer(k, arrays, current_a, voltage_v, current_demand_a)``: the rest of
+        sample ``k``; writes the voltage and the current demand (NaN: none) into (1,) arrays.
+    arrays : the tuple of arrays both update in place.
+    outer_every : base samples between two outer-loop samples.
+    """
+
+    before_outer: Callable
+    after_outer: Callable
+    arrays: tuple
+    outer_every: int
+
+
+#: The columns the compiled loop records, in the order of its record array.
+NATIVE_COLUMNS = ("clamp_force_n", "clamp_force_measured_n", "motor_angle_rad", "motor_angle_measured_rad",
+                  "motor_speed_rad_s", "motor_current_a", "motor_current_demand_a", "motor_voltage_v",
+                  "motor_power_w", "battery_current_a", "wedge_position_m", "brake_torque_nm", "disc_speed_rad_s",
+                  "wheel_direction")
+_DIVERGED = 1
+
+
+@numba.njit(cache=True)
+def _run_steps(k0, n, before, after, arrays, plant_views, normal_filtered_n, pad_friction_n, pad_normal_n,
+               index, config, mu, voltage_limit_v, qpos, qvel, act, warning_number, warnings_seen, state_index,
+               caliper, noise, sensor_config, reading, record, row0, record_every,
+               power_config):  # pragma: no cover
+    """Steps ``k0 .. k0 + n - 1`` of one simulation (step ``k0``'s ``before`` part already done).
+
+    ``reading``: (4, 1) the last measurement (force, angle, current, direction), updated.
+    Returns ``(steps done, next row, status, last voltage)``; status 1: diverged in the last step done.
+    """
+    model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, dqvel, biasprm = plant_views
+    wedge_q, spindle_q, bridge_q, spindle_v, disc_v = (state_index[0], state_index[1], state_index[2],
+                                                        state_index[4], state_index[5])
+    supply_v, quiescent_a, radius_m = power_config[0], power_config[1], power_config[2]
+    force_r, angle_r, current_r, direction_r = reading[0:1, 0], reading[1:2, 0], reading[2:3, 0], reading[3:4, 0]
+    voltage = np.zeros(1)
+    current_demand = np.zeros(1)
+    true_force, true_angle, true_current, true_disc = np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)
+    row = row0
+    u = 0.0
+    for i in range(n):
+        k = k0 + i
+        if i > 0:
+            before(k, arrays, angle_r, current_r, force_r)
+        after(k, arrays, current_r, voltage, current_demand)
+        u = min(max(voltage[0], -voltage_limit_v), voltage_limit_v)
+        advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, dqvel, biasprm,
+                        normal_filtered_n, pad_friction_n, index, config, u, mu)
+        pad_normal_n[0] = sensordata[index[0]]
+        pad_normal_n[1] = sensordata[index[1]]
+        # MuJoCo resets the data on a bad acceleration and only counts a warning.
+        if np.sum(warning_number) != warnings_seen:
+            return i + 1, row, _DIVERGED, u
+        if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel)) and np.all(np.isfinite(act))):
+            return i + 1, row, _DIVERGED, u
+        d = qpos[bridge_q]
+        if caliper[0] == 0.0:
+            true_force[0] = caliper[1] * d
+        else:
+            true_force[0] = caliper[2] * d + caliper[3] * math.pow(d, 3.0)
+        true_angle[0] = qpos[spindle_q]
+        true_current[0] = act[0]
+        true_disc[0] = qvel[disc_v]
+        sensor_readings(true_force, true_angle, true_current, true_disc, noise[i, 0], noise[i, 1], 1.0,
+                        sensor_config, force_r, angle_r, current_r, direction_r)
+        if (k + 1) % record_every == 0 and row < record.shape[0]:
+            r = record[row]
+            power = u * act[0]
+            r[0], r[1], r[2], r[3] = true_force[0], force_r[0], qpos[spindle_q], angle_r[0]
+            r[4], r[5], r[6], r[7] = qvel[spindle_v], act[0], current_demand[0], u
+            r[8], r[9], r[10] = power, power / supply_v + quiescent_a, qpos[wedge_q]
+            r[11] = (pad_friction_n[0] + pad_friction_n[1]) * radius_m
+            r[12], r[13] = qvel[disc_v], direction_r[0]
+            row += 1
+    return n, row, 0, u
+
+
+def native_eligible(plant, controller, scenario, *, varying: bool, on_sample, fail_safe: bool) -> bool:
+    """Whether :func:`run_native` can run this closed loop (else the Python loop does)."""
+    from .mujoco_plant import MujocoPlant
+
+    return (type(plant) is MujocoPlant and plant.batch_size == 1 and hasattr(controller, "native_parts")
+            and not varying and on_sample is None and not fail_safe and plant.sensors.healthy
+            and bool(np.all(plant.available_voltage_v == plant.params.supply_voltage_v)))
+
+
+def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurement, *, n_steps: int,
+               record_every: int, progress: Callable[[int, int], None] | None) -> int:
+    """Run the closed loop compiled, filling ``out`` (the runner's arrays); return the rows recorded.
+
+    ``plant`` and ``controller`` are reset and ``measurement`` is the plant's first
+    reading. Raises :class:`ewb_mj.mujoco_plant.SimulationDiverged` as the Python
+    loop would, with ``partial_rows`` set to the rows recorded before the failing step.
+    """
+    from .mujoco_plant import SimulationDiverged
+
+    p = plant.params
+    dt = plant.control_period_s
+    n_rows = out["t_s"].shape[0]
+    d = plant.data[0]
+    controller.start(measurement)
+    parts: NativeParts = controller.native_parts()
+    reading = np.array([measurement.clamp_force_n, measurement.motor_angle_rad, measurement.motor_current_a,
+                        measurement.wheel_direction], dtype=float).reshape(4, 1)
+    record = np.zeros((n_rows, len(NATIVE_COLUMNS)))
+    q, v = plant._q, plant._v
+    state_index = np.array([q["wedge_x"], q["spindle_rotation"], q["caliper_bridge"], v["wedge_x"],
+                            v["spindle_rotation"], plant._disc_dof], dtype=np.int64)
+    linear = p.caliper_stiffness_law == "linear"
+    caliper = np.array([0.0 if linear else 1.0, p.caliper_stiffness_n_per_m, p.caliper_k1_n_per_m,
+                        p.caliper_k3_n_per_m3])
+    power_config = np.array([p.supply_voltage_v, p.quiescent_current_a, p.effective_radius_m])
+    mu = float(plant.friction_coefficient[0])
+    limit = float(plant.available_voltage_v[0])
+    check_every = plant._check_every
+    demand_value = None
+    demand = np.zeros(1)
+    row = 0
+    k = 0
+    while k < n_steps:
+        t = k * dt
+        angle_r, current_r, force_r = reading[1:2, 0], reading[2:3, 0], reading[0:1, 0]
+        parts.before_outer(k, parts.arrays, angle_r, current_r, force_r)
+        if k % parts.outer_every == 0:
+            value = scenario.demand_n(t)
+            if value != demand_value:
+                demand = np.full(1, value)
+                demand_value = value
+            controller.outer_sample(t, demand, reading[3:4, 0].copy())
+        # Python takes over at the next outer sample and at the plant's next full divergence check.
+        end = min(n_steps, (k // parts.outer_every + 1) * parts.outer_every, (k // check_every + 1) * check_every)
+        count = end - k
+        noise = plant.sensors.draw_noise(count)
+        row_start = row
+        done, row, status, u = _run_steps(
+            k, count, parts.before_outer, parts.after_outer, parts.arrays, plant._views[0], plant._normal_filtered[0],
+            plant.pad_friction_n[0], plant.pad_normal_n[0], plant._index, plant._config, mu, limit, d.qpos, d.qvel,
+            d.act, d.warning.number, plant._warnings_seen[0], state_index, caliper, noise, plant.sensors.config,
+            reading, record, row, record_every, power_config)
+        # Series that are not plant states: the demand per row, the controller's logged outputs.
+        for r in range(row_start, row):
+            out["demand_n"][r] = scenario.demand_n(((r + 1) * record_every - 1) * dt)
+        out["trajectory_n"][row_start:row] = controller.trajectory_n
+        out["diagnosis_flag"][row_start:row] = controller.diagnosis_flag
+        controller.sample_index = k + done
+        plant._steps += done
+        plant.time_s = plant._steps * dt
+        plant.last_voltage_v = np.array([u])
+        try:
+            if status == _DIVERGED or plant._steps % check_every == 0:
+                plant._check_divergence(full=plant._steps % check_every == 0)
+        except SimulationDiverged as exc:
+            exc.partial_rows = min(row, (plant._steps - 1) // record_every)
+            _copy_record(out, record, exc.partial_rows, plant, dt, record_every)
+            raise
+        k += done
+        if progress is not None and (k // 500 > (k - done) // 500 or k == n_steps):
+            progress(k, n_steps)
+    _copy_record(out, record, row, plant, dt, record_every)
+    return row
+
+
+def _copy_record(out: dict[str, np.ndarray], record: np.ndarray, rows: int, plant, dt: float,
+                 record_every: int) -> None:
+    for j, name in enumerate(NATIVE_COLUMNS):
+        out[name][:rows, 0] = record[:rows, j]
+    out["mu"][:rows, 0] = plant.friction_coefficient[0]
+    out["t_s"][:rows] = (np.arange(rows) + 1) * record_every * dt
