@@ -58,7 +58,7 @@ from ewb_mj.plant import Measurement
 from ewb_mj.reduced import reduced_model, static_operating_point
 
 from .base import BrakeController
-from .trajectory import TrajectoryGenerator
+from .trajectory import TrajectoryGenerator, tg_diagnose_member, tg_update_member
 
 __all__ = [
     "CascadedOptions",
@@ -126,20 +126,6 @@ def static_force_table(p: BrakeParameters, mu: float, direction: str,
     phi = np.array([sign * op["motor_angle_rad"] for op in ops])
     current = np.array([op["motor_current_a"] for op in ops])
     return phi, current
-
-
-def _interp_rows(x: np.ndarray, sign: np.ndarray, grid: np.ndarray, tables: dict[float, np.ndarray]) -> np.ndarray:
-    """Linear interpolation of every row of a per-direction table, shape (rows, B)."""
-    if np.all(sign >= 0) or np.all(sign < 0):
-        t = tables[1.0 if sign[0] >= 0 else -1.0]
-        return np.array([np.interp(x, grid, row) for row in t])
-    idx = np.minimum(np.searchsorted(grid, x, side="right"), len(grid) - 1)
-    idx = np.maximum(idx, 1)
-    lo = grid[idx - 1]
-    w = np.minimum(np.maximum((x - lo) / (grid[idx] - lo), 0.0), 1.0)
-    fwd = tables[1.0][:, idx - 1] * (1.0 - w) + tables[1.0][:, idx] * w
-    bwd = tables[-1.0][:, idx - 1] * (1.0 - w) + tables[-1.0][:, idx] * w
-    return np.where(sign >= 0, fwd, bwd)
 
 
 # --- compiled inner loops -------------------------------------------------------------------
@@ -231,6 +217,99 @@ def cascaded_after_force_loop(k, inner, current_a, voltage_v, current_demand_a):
     for b in range(rows.shape[1]):
         voltage_v[b] = rows[_VOLTAGE, b]
         current_demand_a[b] = rows[_CURRENT_DEMAND, b]
+
+
+#: Rows of the force loop's state array (shape (len, B)).
+FORCE_ROWS = ("direction_sign", "opposite_direction_s", "force_integral_rad_s", "derivative_state_n")
+_SIGN, _OPPOSITE, _FORCE_INTEGRAL, _DERIVATIVE = range(4)
+#: Layout of the force loop's ``config`` array.
+FORCE_CONFIG = ("force_period_s", "direction_debounce_s", "force_derivative_filter_rad_s", "derivative_alpha",
+                "force_deadband_n", "force_deadband_relative", "force_bandwidth_rad_s", "derivative_gain_s",
+                "force_integral_zero_rad_s", "release_guard_gain_per_s", "max_motor_speed_rad_s", "j_over_k")
+
+
+@numba.njit(cache=True)
+def cascaded_force_loop(t_s, inner, demand_n, wheel_direction):  # pragma: no cover
+    """The force loop's sample at ``t_s`` for a batch, on the decimated force reading (the
+    mean of the readings summed since the last sample; the sum restarts).
+
+    Sign allocation (debounced wheel direction), trajectory generator with diagnosis,
+    gain-scheduled PID with rate and current feed-forward, release guard, speed limit
+    and conditional integration; writes the rate demand and the feed-forwards into the
+    rows of the base-rate loops. ``inner``: :meth:`CascadedController.inner_arrays`.
+    """
+    state, rows, counts, rate_limited = inner[0], inner[5], inner[6], inner[7]
+    fs, trajectory_log, flag_log, time_log, tg = inner[12], inner[13], inner[14], inner[15], inner[16]
+    grid, table_fwd, table_bwd, cfg = inner[17], inner[18], inner[19], inner[20]
+    tg_traj, tg_rate, tg_accel, tg_flag, tg_time = tg[0], tg[1], tg[2], tg[3], tg[4]
+    dt, debounce, wf, alpha = cfg[0], cfg[1], cfg[2], cfg[3]
+    band0, band_rel, fb, kd, fi, guard_gain, w_max, j_over_k = (cfg[4], cfg[5], cfg[6], cfg[7], cfg[8], cfg[9],
+                                                                cfg[10], cfg[11])
+    n = counts[0]
+    for b in range(rows.shape[1]):
+        force = rows[_FORCE_SUM, b] / n
+        rows[_FORCE_SUM, b] = 0.0
+        # Sign allocation: evidence for the other direction builds up while the wheel turns
+        # the other way, decays while it turns this way, holds at standstill (a disc that
+        # creeps to and fro at standstill never builds it up).
+        measured = np.sign(wheel_direction[b])
+        sigma = fs[_SIGN, b]
+        step = dt if measured == -sigma else (-dt if measured == sigma else 0.0)
+        opposite = max(fs[_OPPOSITE, b] + step, 0.0)
+        if opposite >= debounce - 1e-12:
+            sigma = -sigma
+            fs[_SIGN, b] = sigma
+            opposite = 0.0
+            fs[_FORCE_INTEGRAL, b] = 0.0
+        fs[_OPPOSITE, b] = opposite
+        # The feedback compares the measured force with the trajectory *now*; the TG's
+        # step toward the next sample enters only as the rate feed-forward.
+        traj = tg_traj[b]
+        tg_diagnose_member(tg, b, t_s, traj, force)
+        tg_update_member(tg, b, t_s, demand_n[b], sigma)
+        trajectory_log[b] = traj
+        flagged = tg_flag[b]
+        flag_log[b] = flagged
+        time_log[b] = tg_time[b]
+        rate, accel = tg_rate[b], tg_accel[b]
+        table = table_fwd if sigma >= 0 else table_bwd
+        phi_static = np.interp(traj, grid, table[0])
+        dphi_dforce = np.interp(traj, grid, table[1])
+        current_static = np.interp(traj, grid, table[2])
+        phi = sigma * state[0, b]
+        # Filtered derivative of the measured force (D part).
+        force_rate = wf * (force - fs[_DERIVATIVE, b])
+        fs[_DERIVATIVE, b] += alpha * (force - fs[_DERIVATIVE, b])
+        error = traj - force
+        # Dead band while the trajectory rests: the wedge's friction hysteresis (e.g. at
+        # standstill, where the pads stick to the disc) must not make the integrators hunt.
+        if rate == 0.0:
+            error = np.sign(error) * max(abs(error) - (band0 + band_rel * traj), 0.0)
+        # Gain scheduling in motor-angle units: the crossover is force_bandwidth at every force.
+        p_part = fb * dphi_dforce * error
+        d_part = kd * dphi_dforce * (rate - force_rate)
+        closed = p_part + d_part + fs[_FORCE_INTEGRAL, b]
+        if flagged:
+            # Fallback with a faulty force sensor: the motor angle of the nominal static model.
+            closed = fb * (phi_static - phi)
+        phi_rate = dphi_dforce * rate + closed
+        # Release guard: never below the released position (phi = 0), and back to it after a reversal.
+        guard = guard_gain * (0.0 - phi)
+        guarded = phi_rate < guard
+        phi_rate = max(phi_rate, guard)
+        limited = phi_rate > w_max or phi_rate < -w_max
+        phi_rate = min(max(phi_rate, -w_max), w_max)
+        # Integral: frozen while guarded, speed- or current-limited, after a fault; zero when released.
+        released = traj <= 0.0 and demand_n[b] <= 0.0
+        if released:
+            fs[_FORCE_INTEGRAL, b] = 0.0
+        elif not (guarded or limited or rate_limited[b] or flagged or rate != 0.0):
+            fs[_FORCE_INTEGRAL, b] = fs[_FORCE_INTEGRAL, b] + (fi * dt) * p_part
+        rows[_RATE_DEMAND, b] = sigma * phi_rate
+        # Current feed-forward: holding current at the nominal mu plus the acceleration torque.
+        rows[_CURRENT_FF, b] = current_static
+        rows[_ACCEL_FF, b] = sigma * j_over_k * dphi_dforce * accel
+    counts[0] = 0
 
 
 class SpeedObserver:
@@ -365,6 +444,11 @@ class CascadedController(BrakeController):
         for direction, sign in (("forward", 1.0), ("backward", -1.0)):
             phi, current = static_force_table(p, o.nominal_mu, direction, self._grid_n)
             self._tables[sign] = np.array([phi, np.gradient(phi, self._grid_n), current])
+        self._force_config = np.array([
+            o.force_period_s, o.direction_debounce_s, o.force_derivative_filter_rad_s, self._derivative_alpha,
+            o.force_deadband_n, o.force_deadband_relative, o.force_bandwidth_rad_s,
+            o.force_bandwidth_rad_s * o.force_derivative_time_s, o.force_integral_zero_rad_s,
+            o.release_guard_gain_per_s, o.max_motor_speed_rad_s, self._j_over_k])
         self.reset(1)
 
     def _ratio(self, period_s: float, name: str) -> int:
@@ -388,20 +472,22 @@ class CascadedController(BrakeController):
         self.current_loop.reset(b)
         self.trajectory.reset(b)
         self.observer.reset(np.zeros(b))
-        #: Allocated braking direction (+1 forward, -1 backward).
-        self.direction_sign = np.ones(b)
         #: The base-rate loops' float states (rows :data:`INNER_ROWS`), shape (7, B).
         self._rows = np.zeros((len(INNER_ROWS), b))
         #: ``(samples in the force sum, rate decimation, current decimation)``.
         self._counts = np.array([0, self._n_rate, self._n_current], dtype=np.int64)
         self._rate_limited = np.zeros(b, dtype=bool)
-        self._force_integral_rad_s = np.zeros(b)
-        self._force_filtered_n = np.zeros(b)
-        self._derivative_state_n = np.zeros(b)
-        self._opposite_s = np.zeros(b)
+        #: The force loop's states (rows :data:`FORCE_ROWS`), shape (4, B).
+        self._force_state = np.zeros((len(FORCE_ROWS), b))
+        self._force_state[_SIGN] = 1.0
         p, o = self.params, self.options
         self._rate_gains = np.array([self.rate_kp_a_s_per_rad, self.rate_ki_a_per_rad * o.rate_period_s,
                                      o.load_compensation, p.motor_torque_constant_nm_per_a, o.current_limit_a])
+
+    @property
+    def direction_sign(self) -> np.ndarray:
+        """Allocated braking direction (+1 forward, -1 backward)."""
+        return self._force_state[_SIGN]
 
     @property
     def rate_demand_rad_s(self) -> np.ndarray:
@@ -416,86 +502,14 @@ class CascadedController(BrakeController):
     def inner_arrays(self) -> tuple:
         """The arrays the compiled base-rate loops read and update in place:
         ``(observer state, predicted, Ad, Bd, gain, rows, counts, rate_limited,
-        current integral, current saturated, rate gains, current gains)``."""
+        current integral, current saturated, rate gains, current gains, force-loop state,
+        trajectory_n, diagnosis_flag, diagnosis_time_s, trajectory generator's arrays,
+        force grid, forward table, backward table, force-loop config)``."""
         cl = self.current_loop
         return (*self.observer.arrays, self._rows, self._counts, self._rate_limited, cl.integral_v, cl.saturated,
-                self._rate_gains, cl.gains)
-
-    # --- loops ----------------------------------------------------------------------------
-    def _lookup(self, force_n: np.ndarray, sign: np.ndarray) -> np.ndarray:
-        """Nominal static tables at a force: rows ``(phi, dphi/dF, holding current)``, shape (3, B)."""
-        return _interp_rows(force_n, sign, self._grid_n, self._tables)
-
-    def _allocate_direction(self, wheel_direction: np.ndarray) -> np.ndarray:
-        """Sign allocation: the wheel's direction of rotation, debounced (``direction_debounce_s``)."""
-        measured = np.sign(np.asarray(wheel_direction, dtype=float))
-        dt = self.options.force_period_s
-        # Evidence for the other direction: up while the wheel turns the other way, down
-        # while it turns this way, held at standstill. A disc that creeps to and fro at
-        # standstill (the pads drag it as the wedge moves) never builds it up.
-        step = np.where(measured == -self.direction_sign, dt, np.where(measured == self.direction_sign, -dt, 0.0))
-        self._opposite_s = np.maximum(self._opposite_s + step, 0.0)
-        flip = self._opposite_s >= self.options.direction_debounce_s - 1e-12
-        if np.any(flip):
-            self.direction_sign = np.where(flip, -self.direction_sign, self.direction_sign)
-            self._opposite_s = np.where(flip, 0.0, self._opposite_s)
-            self._force_integral_rad_s = np.where(flip, 0.0, self._force_integral_rad_s)
-        return self.direction_sign
-
-    def _force_loop(self, t_s: float, demand_n: np.ndarray, force_n: np.ndarray, wheel_direction: np.ndarray) -> None:
-        o = self.options
-        dt = o.force_period_s
-        sigma = self._allocate_direction(wheel_direction)
-        tg = self.trajectory
-        # The feedback compares the measured force with the trajectory *now*; the
-        # TG's step toward the next sample enters only as the rate feed-forward.
-        traj = tg.trajectory_n.copy()
-        tg.diagnose(t_s, force_n)
-        tg.update(t_s, demand_n, sigma)
-        self.trajectory_n = traj.copy()
-        self.diagnosis_flag = tg.diagnosis_flag.copy()
-        self.diagnosis_time_s = tg.diagnosis_time_s.copy()
-        rate = tg.trajectory_rate_n_s
-        accel = tg.trajectory_acceleration_n_s2
-        phi_static, dphi_dforce, current_static = self._lookup(traj, sigma)
-        phi = sigma * self.observer.angle_rad
-        force = force_n
-        # Filtered derivative of the measured force (D part).
-        wf = o.force_derivative_filter_rad_s
-        force_rate = wf * (force - self._derivative_state_n)
-        self._derivative_state_n += self._derivative_alpha * (force - self._derivative_state_n)
-        error = traj - force
-        # Dead band while the trajectory rests: the wedge's friction hysteresis (e.g. at
-        # standstill, where the pads stick to the disc) must not make the integrators hunt.
-        band = o.force_deadband_n + o.force_deadband_relative * traj
-        at_rest = rate == 0.0
-        error = np.where(at_rest, np.sign(error) * np.maximum(np.abs(error) - band, 0.0), error)
-        # Gain scheduling in motor-angle units: the crossover is force_bandwidth at every force.
-        gain = o.force_bandwidth_rad_s * dphi_dforce
-        p_part = gain * error
-        d_part = (o.force_bandwidth_rad_s * o.force_derivative_time_s) * dphi_dforce * (rate - force_rate)
-        closed = p_part + d_part + self._force_integral_rad_s
-        if np.any(self.diagnosis_flag):
-            # Fallback with a faulty force sensor: the motor angle of the nominal static model.
-            closed = np.where(self.diagnosis_flag, o.force_bandwidth_rad_s * (phi_static - phi), closed)
-        phi_rate = dphi_dforce * rate + closed
-        # Release guard: never below the released position (phi = 0), and back to it after a reversal.
-        guard = o.release_guard_gain_per_s * (0.0 - phi)
-        guarded = phi_rate < guard
-        phi_rate = np.maximum(phi_rate, guard)
-        w_max = o.max_motor_speed_rad_s
-        limited = (phi_rate > w_max) | (phi_rate < -w_max)
-        phi_rate = np.minimum(np.maximum(phi_rate, -w_max), w_max)
-        # Integral: frozen while guarded, speed- or current-limited, after a fault; zero when released.
-        released = (traj <= 0.0) & (demand_n <= 0.0)
-        moving = rate != 0.0
-        integrate = ~(guarded | limited | self._rate_limited | self.diagnosis_flag | released | moving)
-        self._force_integral_rad_s = (self._force_integral_rad_s
-                                      + (o.force_integral_zero_rad_s * dt) * p_part * integrate) * ~released
-        self._rows[_RATE_DEMAND] = sigma * phi_rate
-        # Current feed-forward: holding current at the nominal mu plus the acceleration torque.
-        self._rows[_CURRENT_FF] = current_static
-        self._rows[_ACCEL_FF] = sigma * self._j_over_k * dphi_dforce * accel
+                self._rate_gains, cl.gains, self._force_state, self.trajectory_n, self.diagnosis_flag,
+                self.diagnosis_time_s, self.trajectory.arrays, self._grid_n, self._tables[1.0], self._tables[-1.0],
+                self._force_config)
 
     def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:
         m = measurement
@@ -518,24 +532,22 @@ class CascadedController(BrakeController):
         derivative filter at the force reading, the direction from the wheel."""
         m = measurement
         self.observer.reset(np.asarray(m.motor_angle_rad, dtype=float))
-        self._derivative_state_n = np.asarray(m.clamp_force_n, dtype=float).copy()
+        self._force_state[_DERIVATIVE] = np.asarray(m.clamp_force_n, dtype=float)
         direction = np.sign(np.asarray(m.wheel_direction, dtype=float))
-        self.direction_sign = np.where(direction < 0, -1.0, 1.0)
+        self._force_state[_SIGN] = np.where(direction < 0, -1.0, 1.0)
         self._initialised = True
 
     def native_parts(self) -> NativeParts:
         """The compiled base-rate loops for :mod:`ewb_mj.native_loop`."""
-        return NativeParts(cascaded_before_force_loop, cascaded_after_force_loop, self.inner_arrays(),
-                           self._n_force)
+        return NativeParts(cascaded_before_force_loop, cascaded_force_loop, cascaded_after_force_loop,
+                           self.inner_arrays(), self._n_force, self.trajectory_n, self.diagnosis_flag)
 
     def outer_sample(self, t_s: float, demand_n: np.ndarray, wheel_direction: np.ndarray) -> None:
         """The force loop's sample at ``t_s`` on the decimated force reading (the mean of the
         readings since the last sample; the sum is restarted)."""
-        demand = np.broadcast_to(np.asarray(demand_n, dtype=float), (self.batch_size,))
-        force = self._rows[_FORCE_SUM] / self._counts[0]
-        self._rows[_FORCE_SUM] = 0.0
-        self._counts[0] = 0
-        self._force_loop(t_s, demand, force, wheel_direction)
+        b = self.batch_size
+        cascaded_force_loop(float(t_s), self.inner_arrays(), np.broadcast_to(np.asarray(demand_n, dtype=float), (b,)),
+                            np.broadcast_to(np.asarray(wheel_direction, dtype=float), (b,)))
 
     @property
     def motor_speed_estimate_rad_s(self) -> np.ndarray:

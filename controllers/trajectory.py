@@ -44,12 +44,13 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from ewb_mj.params import BrakeParameters
 from ewb_mj.reduced import max_holdable_force_n, static_operating_point
 
-__all__ = ["TrajectoryGenerator", "TG_MODES", "motor_travel_table"]
+__all__ = ["TrajectoryGenerator", "TG_MODES", "motor_travel_table", "DIAGNOSIS_CAUSES", "tg_update", "tg_diagnose"]
 
 #: Mode -> (fraction of the usable motor speed, fraction of the motor's peak acceleration).
 TG_MODES: dict[str, tuple[float, float]] = {
@@ -68,6 +69,87 @@ def motor_travel_table(p: BrakeParameters, direction: str, forces_n: np.ndarray,
     """
     return np.array([[static_operating_point(p, mu, direction, float(f))["motor_angle_rad"] for f in forces_n]
                      for mu in mu_values])
+
+
+#: Codes of :attr:`TrajectoryGenerator.diagnosis_cause`.
+DIAGNOSIS_CAUSES = ("", "tracking", "frozen")
+#: Layout of the generator's ``config`` array (for the kernels).
+TG_CONFIG = ("sample_time_s", "speed_fraction", "acceleration_fraction", "usable_motor_speed_rad_s",
+             "peak_motor_acceleration_rad_s2", "force_cap_n", "reversal_blanking_s", "diagnosis_threshold_n",
+             "diagnosis_relative", "diagnosis_persistence_s", "frozen_samples", "force_lsb_n",
+             "force_sensor_range_n")
+
+
+@numba.njit(cache=True)
+def tg_update_member(tg, b, t_s, demand_n, direction_sign):  # pragma: no cover
+    """Advance member ``b``'s trajectory by one sample toward the demand.
+
+    ``tg``: :attr:`TrajectoryGenerator.arrays` (updated in place)."""
+    traj, rate, accel, cfg, grid = tg[0], tg[1], tg[2], tg[11], tg[12]
+    sign_now, exceeded_s, blank_until_s = tg[9], tg[6], tg[10]
+    dt = cfg[0]
+    sign = -1.0 if direction_sign < 0 else 1.0
+    if sign != sign_now[b]:
+        # The wedge passes through the released position: start again from zero.
+        traj[b] = 0.0
+        rate[b] = 0.0
+        blank_until_s[b] = t_s + cfg[6]
+        exceeded_s[b] = 0.0
+        sign_now[b] = sign
+    target = min(max(demand_n, 0.0), cfg[5])
+    y, v = traj[b], rate[b]
+    travel = np.interp(y, grid, tg[13] if sign >= 0 else tg[14])
+    v_max = cfg[1] * cfg[3] / travel
+    a_max = cfg[2] * cfg[4] / travel
+    error = target - y
+    # Speed that still allows stopping at the target with the acceleration limit.
+    v_des = np.sign(error) * min(min(v_max, math.sqrt(2.0 * a_max * abs(error))), abs(error) / dt)
+    dv_max = a_max * dt
+    v_new = v + min(max(v_des - v, -dv_max), dv_max)
+    y_new = y + v_new * dt
+    # Do not overshoot the target.
+    if np.sign(target - y_new) * np.sign(error) < 0:
+        y_new = target
+        v_new = 0.0
+    accel[b] = (v_new - v) / dt
+    traj[b] = max(y_new, 0.0)
+    rate[b] = v_new
+
+
+@numba.njit(cache=True)
+def tg_diagnose_member(tg, b, t_s, reference_n, measured_n):  # pragma: no cover
+    """Member ``b``'s diagnosis: tracking and frozen-signal checks, latched with time and cause."""
+    flag, time_s, cause, exceeded_s, frozen_count, last, cfg = tg[3], tg[4], tg[5], tg[6], tg[7], tg[8], tg[11]
+    dt = cfg[0]
+    tolerance = cfg[7] + cfg[8] * reference_n
+    exceeded = t_s >= tg[10][b] and abs(reference_n - measured_n) > tolerance
+    exceeded_s[b] = exceeded_s[b] + dt if exceeded else 0.0
+    tracking = exceeded_s[b] >= cfg[9] - 0.5 * dt
+    frozen = False
+    if cfg[10] > 0:
+        lsb, full = cfg[11], cfg[12]
+        inside = measured_n > 2.0 * lsb and measured_n < full - 2.0 * lsb
+        frozen_count[b] = frozen_count[b] + 1 if inside and measured_n == last[b] else 0
+        frozen = frozen_count[b] >= cfg[10]
+    last[b] = measured_n
+    if (tracking or frozen) and not flag[b]:
+        cause[b] = 1 if tracking else 2
+        time_s[b] = t_s
+        flag[b] = True
+
+
+@numba.njit(cache=True)
+def tg_update(tg, t_s, demand_n, direction_sign):  # pragma: no cover
+    """:func:`tg_update_member` for every member of the batch."""
+    for b in range(demand_n.shape[0]):
+        tg_update_member(tg, b, t_s, demand_n[b], direction_sign[b])
+
+
+@numba.njit(cache=True)
+def tg_diagnose(tg, t_s, reference_n, measured_n):  # pragma: no cover
+    """:func:`tg_diagnose_member` for every member of the batch."""
+    for b in range(reference_n.shape[0]):
+        tg_diagnose_member(tg, b, t_s, reference_n[b], measured_n[b])
 
 
 class TrajectoryGenerator:
@@ -145,6 +227,15 @@ class TrajectoryGenerator:
             raise ValueError(f"trajectory mode: must be one of {', '.join(TG_MODES)}, got {mode!r}")
         self.mode = mode
         self._speed_fraction, self._accel_fraction = TG_MODES[mode]
+        p = self.params
+        values = (self.sample_time_s, self._speed_fraction, self._accel_fraction, self.usable_motor_speed_rad_s,
+                  self.peak_motor_acceleration_rad_s2, self.force_cap_n, self.reversal_blanking_s,
+                  self.diagnosis_threshold_n, self.diagnosis_relative, self.diagnosis_persistence_s,
+                  float(self.frozen_samples), p.force_sensor_range_n / (2**p.force_sensor_bits - 1),
+                  p.force_sensor_range_n)
+        if not hasattr(self, "_config"):
+            self._config = np.zeros(len(TG_CONFIG))
+        self._config[:] = values  # in place: compiled loops hold this array
 
     def _travel(self, force_n: np.ndarray, sign: np.ndarray) -> np.ndarray:
         force_n = np.asarray(force_n, dtype=float)
@@ -178,17 +269,29 @@ class TrajectoryGenerator:
         self.diagnosis_flag = np.zeros(b, dtype=bool)
         #: Time the flag first rose, s (NaN: never).
         self.diagnosis_time_s = np.full(b, np.nan)
-        #: Which check raised the flag: "" | "tracking" | "frozen".
-        self.diagnosis_cause = [""] * b
+        self._cause = np.zeros(b, dtype=np.int64)
         self._exceeded_s = np.zeros(b)
-        self._frozen_count = np.zeros(b, dtype=int)
+        self._frozen_count = np.zeros(b, dtype=np.int64)
         self._last_reading = np.full(b, np.nan)
         self._sign = np.ones(b)
         self._blank_until_s = np.full(b, -np.inf)
 
+    @property
+    def diagnosis_cause(self) -> list[str]:
+        """Which check raised each member's flag: ``""`` | ``"tracking"`` | ``"frozen"``."""
+        return [DIAGNOSIS_CAUSES[c] for c in self._cause]
+
+    @property
+    def arrays(self) -> tuple:
+        """The state and tables the kernels (:func:`tg_update`, :func:`tg_diagnose`) read and update in place."""
+        return (self.trajectory_n, self.trajectory_rate_n_s, self.trajectory_acceleration_n_s2, self.diagnosis_flag,
+                self.diagnosis_time_s, self._cause, self._exceeded_s, self._frozen_count, self._last_reading,
+                self._sign, self._blank_until_s, self._config, self._grid_n, self._travel_per_n[1.0],
+                self._travel_per_n[-1.0])
+
     # --- per sample -----------------------------------------------------------------------
     def update(self, t_s: float, demand_n: np.ndarray, direction_sign: np.ndarray) -> np.ndarray:
-        """Advance the trajectory by one sample toward the demand; return it, N.
+        """Advance the trajectory by one sample toward the demand; return it, N (updated in place).
 
         Parameters
         ----------
@@ -196,35 +299,9 @@ class TrajectoryGenerator:
         demand_n : raw force demand, N, shape (B,).
         direction_sign : allocated braking direction (+1 forward, -1 backward), shape (B,).
         """
-        dt = self.sample_time_s
-        sign = np.where(np.asarray(direction_sign) < 0, -1.0, 1.0)
-        flipped = sign != self._sign
-        if np.any(flipped):
-            # The wedge passes through the released position: start again from zero.
-            self.trajectory_n = np.where(flipped, 0.0, self.trajectory_n)
-            self.trajectory_rate_n_s = np.where(flipped, 0.0, self.trajectory_rate_n_s)
-            self._blank_until_s = np.where(flipped, t_s + self.reversal_blanking_s, self._blank_until_s)
-            self._exceeded_s = np.where(flipped, 0.0, self._exceeded_s)
-            self._sign = sign
-        target = np.minimum(np.maximum(np.asarray(demand_n, dtype=float), 0.0), self.force_cap_n)
-        y, v = self.trajectory_n, self.trajectory_rate_n_s
-        travel = self._travel(y, sign)
-        v_max = self._speed_fraction * self.usable_motor_speed_rad_s / travel
-        a_max = self._accel_fraction * self.peak_motor_acceleration_rad_s2 / travel
-        error = target - y
-        # Speed that still allows stopping at the target with the acceleration limit.
-        v_des = np.sign(error) * np.minimum(np.minimum(v_max, np.sqrt(2.0 * a_max * np.abs(error))),
-                                            np.abs(error) / dt)
-        dv_max = a_max * dt
-        v_new = v + np.minimum(np.maximum(v_des - v, -dv_max), dv_max)
-        y_new = y + v_new * dt
-        # Do not overshoot the target.
-        crossed = np.sign(target - y_new) * np.sign(error) < 0
-        y_new = np.where(crossed, target, y_new)
-        v_new = np.where(crossed, 0.0, v_new)
-        self.trajectory_acceleration_n_s2 = (v_new - v) / dt
-        self.trajectory_n = np.maximum(y_new, 0.0)
-        self.trajectory_rate_n_s = v_new
+        b = self.batch_size
+        tg_update(self.arrays, float(t_s), np.broadcast_to(np.asarray(demand_n, dtype=float), (b,)),
+                  np.broadcast_to(np.asarray(direction_sign, dtype=float), (b,)))
         return self.trajectory_n
 
     def diagnose(self, t_s: float, measured_force_n: np.ndarray) -> np.ndarray:
@@ -234,26 +311,7 @@ class TrajectoryGenerator:
     def diagnose_against(self, t_s: float, reference_n: np.ndarray, measured_force_n: np.ndarray) -> np.ndarray:
         """Compare a reference derived from the trajectory (e.g. after a controller's
         own shaping stage) with the measured force; return the (latched) flag."""
-        reference_n = np.asarray(reference_n, dtype=float)
-        dt = self.sample_time_s
-        meas = np.asarray(measured_force_n, dtype=float)
-        tolerance = self.diagnosis_threshold_n + self.diagnosis_relative * reference_n
-        active = t_s >= self._blank_until_s
-        exceeded = active & (np.abs(reference_n - meas) > tolerance)
-        self._exceeded_s = np.where(exceeded, self._exceeded_s + dt, 0.0)
-        tracking = self._exceeded_s >= self.diagnosis_persistence_s - 0.5 * dt
-        frozen = np.zeros(self.batch_size, dtype=bool)
-        if self.frozen_samples > 0:
-            lsb = self.params.force_sensor_range_n / (2**self.params.force_sensor_bits - 1)
-            inside = (meas > 2.0 * lsb) & (meas < self.params.force_sensor_range_n - 2.0 * lsb)
-            same = inside & (meas == self._last_reading)
-            self._frozen_count = np.where(same, self._frozen_count + 1, 0)
-            frozen = self._frozen_count >= self.frozen_samples
-        self._last_reading = meas.copy()
-        new = (tracking | frozen) & ~self.diagnosis_flag
-        if np.any(new):
-            for b in np.flatnonzero(new):
-                self.diagnosis_cause[b] = "tracking" if tracking[b] else "frozen"
-            self.diagnosis_time_s = np.where(new, t_s, self.diagnosis_time_s)
-            self.diagnosis_flag = self.diagnosis_flag | new
+        b = self.batch_size
+        tg_diagnose(self.arrays, float(t_s), np.broadcast_to(np.asarray(reference_n, dtype=float), (b,)),
+                    np.broadcast_to(np.asarray(measured_force_n, dtype=float), (b,)))
         return self.diagnosis_flag

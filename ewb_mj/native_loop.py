@@ -4,21 +4,19 @@
 can (:func:`native_eligible`): a single :class:`ewb_mj.mujoco_plant.MujocoPlant`
 simulation, a controller with compiled base-rate loops, a scenario whose mu,
 disc speed and faults do not change during the run, and no per-sample hook.
-Between two samples of the controller's outer loop, everything runs compiled:
-the controller's inner loops, the plant's pad friction and screw loss,
-``mj_step``, the divergence checks, the sensors and the recording of every
-column of :data:`ewb_mj.runner.COLUMNS`. Python takes over for the outer loop
-(e.g. the cascaded controller's 1 kHz force loop with its trajectory generator),
-as the paper's cascade lets the loops run at different sample times.
+Everything runs compiled: the controller's loops (e.g. the cascaded controller's
+observer, current, rate and force loops with its trajectory generator), the plant's
+pad friction and screw loss, ``mj_step``, the divergence checks, the sensors and
+the recording of every column of :data:`ewb_mj.runner.COLUMNS`. Python takes over
+every ``CHECK_INTERVAL_S`` of simulated time for the plant's full divergence check
+and the progress report.
 
 The kernels are the same functions the Python path calls (:mod:`ewb_mj.native`,
 the controllers' kernels) and the sensor noise is the same random stream drawn
 in blocks, so both paths give the same series to the last bit.
 
 A controller offers its compiled loops through ``native_parts()`` returning
-:class:`NativeParts`, and has ``start(measurement)``, ``outer_sample(t_s,
-demand_n, wheel_direction)`` and a ``sample_index``; the attributes it logs
-(``trajectory_n``, ``diagnosis_flag``) may change only at outer samples.
+:class:`NativeParts`, and has ``start(measurement)`` and a ``sample_index``.
 """
 
 from __future__ import annotations
@@ -36,56 +34,65 @@ __all__ = ["NativeParts", "native_eligible", "run_native", "NATIVE_COLUMNS"]
 
 
 class NativeParts(NamedTuple):
-    """A controller's compiled base-rate loops.
+    """A controller's compiled loops.
 
     Attributes
     ----------
     before_outer : ``before_outer(k, arrays, angle_rad, current_a, force_n)``: sample ``k``
-        up to the outer loop (numba function; the readings are arrays of shape (1,)).
+        up to the outer loop (numba function; readings of shape (B,)).
+    outer : ``outer(t_s, arrays, demand_n, wheel_direction)``: the outer loop's sample.
     after_outer : ``after_outer(k, arrays, current_a, voltage_v, current_demand_a)``: the rest of
-        sample ``k``; writes the voltage and the current demand (NaN: none) into (1,) arrays.
-    arrays : the tuple of arrays both update in place.
+        sample ``k``; writes the voltage and the current demand (NaN: none).
+    arrays : the tuple of arrays they update in place.
     outer_every : base samples between two outer-loop samples.
+    trajectory_n, diagnosis_flag : the controller's logged arrays (updated in place).
     """
 
     before_outer: Callable
+    outer: Callable
     after_outer: Callable
     arrays: tuple
     outer_every: int
+    trajectory_n: np.ndarray
+    diagnosis_flag: np.ndarray
 
 
 #: The columns the compiled loop records, in the order of its record array.
 NATIVE_COLUMNS = ("clamp_force_n", "clamp_force_measured_n", "motor_angle_rad", "motor_angle_measured_rad",
                   "motor_speed_rad_s", "motor_current_a", "motor_current_demand_a", "motor_voltage_v",
                   "motor_power_w", "battery_current_a", "wedge_position_m", "brake_torque_nm", "disc_speed_rad_s",
-                  "wheel_direction")
+                  "wheel_direction", "demand_n", "trajectory_n", "diagnosis_flag")
 _DIVERGED = 1
 
 
 @numba.njit(cache=True)
-def _run_steps(k0, n, before, after, arrays, plant_views, normal_filtered_n, pad_friction_n, pad_normal_n,
-               index, config, mu, voltage_limit_v, qpos, qvel, act, warning_number, warnings_seen, state_index,
-               caliper, noise, sensor_config, reading, record, row0, record_every,
-               power_config):  # pragma: no cover
-    """Steps ``k0 .. k0 + n - 1`` of one simulation (step ``k0``'s ``before`` part already done).
+def _run_steps(k0, n, dt, before, outer, after, arrays, outer_every, trajectory_n, diagnosis_flag, demand_n,
+               plant_views, normal_filtered_n, pad_friction_n, pad_normal_n, index, config, mu, voltage_limit_v,
+               qpos, qvel, act, warning_number, warnings_seen, state_index, caliper, noise, sensor_config, reading,
+               record, row0, record_every, power_config):  # pragma: no cover
+    """Closed-loop steps ``k0 .. k0 + n - 1`` of one simulation.
 
-    ``reading``: (4, 1) the last measurement (force, angle, current, direction), updated.
-    Returns ``(steps done, next row, status, last voltage)``; status 1: diverged in the last step done.
+    ``demand_n``: the demand at every step of the run, N; ``reading``: (4, 1) the last
+    measurement (force, angle, current, direction), updated. Returns ``(steps done,
+    next row, status, last voltage)``; status 1: diverged in the last step done.
     """
     model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, dqvel, biasprm = plant_views
-    wedge_q, spindle_q, bridge_q, spindle_v, disc_v = (state_index[0], state_index[1], state_index[2],
-                                                        state_index[4], state_index[5])
+    wedge_q, spindle_q, bridge_q = state_index[0], state_index[1], state_index[2]
+    spindle_v, disc_v = state_index[4], state_index[5]
     supply_v, quiescent_a, radius_m = power_config[0], power_config[1], power_config[2]
-    force_r, angle_r, current_r, direction_r = reading[0:1, 0], reading[1:2, 0], reading[2:3, 0], reading[3:4, 0]
+    force_r, angle_r, current_r, direction_r = reading[0, 0:1], reading[1, 0:1], reading[2, 0:1], reading[3, 0:1]
     voltage = np.zeros(1)
     current_demand = np.zeros(1)
+    demand = np.zeros(1)
     true_force, true_angle, true_current, true_disc = np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)
     row = row0
     u = 0.0
     for i in range(n):
         k = k0 + i
-        if i > 0:
-            before(k, arrays, angle_r, current_r, force_r)
+        before(k, arrays, angle_r, current_r, force_r)
+        demand[0] = demand_n[k]
+        if k % outer_every == 0:
+            outer(k * dt, arrays, demand, direction_r)
         after(k, arrays, current_r, voltage, current_demand)
         u = min(max(voltage[0], -voltage_limit_v), voltage_limit_v)
         advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, dqvel, biasprm,
@@ -115,6 +122,7 @@ def _run_steps(k0, n, before, after, arrays, plant_views, normal_filtered_n, pad
             r[8], r[9], r[10] = power, power / supply_v + quiescent_a, qpos[wedge_q]
             r[11] = (pad_friction_n[0] + pad_friction_n[1]) * radius_m
             r[12], r[13] = qvel[disc_v], direction_r[0]
+            r[14], r[15], r[16] = demand[0], trajectory_n[0], 1.0 if diagnosis_flag[0] else 0.0
             row += 1
     return n, row, 0, u
 
@@ -157,35 +165,18 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     mu = float(plant.friction_coefficient[0])
     limit = float(plant.available_voltage_v[0])
     check_every = plant._check_every
-    demand_value = None
-    demand = np.zeros(1)
+    demand = scenario.demand_n.sample(np.arange(n_steps) * dt)
     row = 0
     k = 0
     while k < n_steps:
-        t = k * dt
-        angle_r, current_r, force_r = reading[1:2, 0], reading[2:3, 0], reading[0:1, 0]
-        parts.before_outer(k, parts.arrays, angle_r, current_r, force_r)
-        if k % parts.outer_every == 0:
-            value = scenario.demand_n(t)
-            if value != demand_value:
-                demand = np.full(1, value)
-                demand_value = value
-            controller.outer_sample(t, demand, reading[3:4, 0].copy())
-        # Python takes over at the next outer sample and at the plant's next full divergence check.
-        end = min(n_steps, (k // parts.outer_every + 1) * parts.outer_every, (k // check_every + 1) * check_every)
-        count = end - k
-        noise = plant.sensors.draw_noise(count)
-        row_start = row
+        # Python takes over at the plant's full divergence checks only.
+        count = min(n_steps, (k // check_every + 1) * check_every) - k
         done, row, status, u = _run_steps(
-            k, count, parts.before_outer, parts.after_outer, parts.arrays, plant._views[0], plant._normal_filtered[0],
+            k, count, dt, parts.before_outer, parts.outer, parts.after_outer, parts.arrays, parts.outer_every,
+            parts.trajectory_n, parts.diagnosis_flag, demand, plant._views[0], plant._normal_filtered[0],
             plant.pad_friction_n[0], plant.pad_normal_n[0], plant._index, plant._config, mu, limit, d.qpos, d.qvel,
-            d.act, d.warning.number, plant._warnings_seen[0], state_index, caliper, noise, plant.sensors.config,
-            reading, record, row, record_every, power_config)
-        # Series that are not plant states: the demand per row, the controller's logged outputs.
-        for r in range(row_start, row):
-            out["demand_n"][r] = scenario.demand_n(((r + 1) * record_every - 1) * dt)
-        out["trajectory_n"][row_start:row] = controller.trajectory_n
-        out["diagnosis_flag"][row_start:row] = controller.diagnosis_flag
+            d.act, d.warning.number, plant._warnings_seen[0], state_index, caliper, plant.sensors.draw_noise(count),
+            plant.sensors.config, reading, record, row, record_every, power_config)
         controller.sample_index = k + done
         plant._steps += done
         plant.time_s = plant._steps * dt
@@ -207,6 +198,6 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
 def _copy_record(out: dict[str, np.ndarray], record: np.ndarray, rows: int, plant, dt: float,
                  record_every: int) -> None:
     for j, name in enumerate(NATIVE_COLUMNS):
-        out[name][:rows, 0] = record[:rows, j]
+        out[name][:rows, 0] = record[:rows, j] if name != "diagnosis_flag" else record[:rows, j] != 0.0
     out["mu"][:rows, 0] = plant.friction_coefficient[0]
     out["t_s"][:rows] = (np.arange(rows) + 1) * record_every * dt

@@ -67,7 +67,16 @@ class Profile:
         return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
 
     def sample(self, times_s: np.ndarray) -> np.ndarray:
-        return np.array([self(float(t)) for t in times_s])
+        """The profile at many times (the same numbers as calling it at each)."""
+        times = np.asarray(times_s, dtype=float)
+        t, v = np.asarray(self.times_s), np.asarray(self.values)
+        if len(t) == 1:
+            return np.full(times.shape, v[0])
+        i = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
+        t0, t1, v0, v1 = t[i - 1], t[i], v[i - 1], v[i]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inner = np.where(t1 == t0, v1, v0 + (v1 - v0) * (times - t0) / (t1 - t0))
+        return np.where(times <= t[0], v[0], np.where(times >= t[-1], v[-1], inner))
 
     def constant_segments(self, end_s: float) -> list[tuple[float, float, float]]:
         """``(start_s, end_s, value)`` of the intervals where the profile is constant."""
