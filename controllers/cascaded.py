@@ -52,7 +52,7 @@ import numba
 import numpy as np
 from scipy.signal import cont2discrete, place_poles
 
-from ewb_mj.native_loop import NativeParts
+from ewb_mj.native_loop import NativeParts, measurement_arrays
 from ewb_mj.params import BrakeParameters
 from ewb_mj.plant import Measurement
 from ewb_mj.reduced import reduced_model, static_operating_point
@@ -312,6 +312,18 @@ def cascaded_force_loop(t_s, inner, demand_n, wheel_direction):  # pragma: no co
     counts[0] = 0
 
 
+@numba.njit(cache=True)
+def cascaded_step(k, t_s, inner, demand_n, force_n, angle_rad, current_a, wheel_direction, voltage_v,
+                  current_demand_a):  # pragma: no cover
+    """Base sample ``k`` at ``t_s`` of the whole cascade for a batch: observer and force sum,
+    the force loop (every ``n_force`` samples), the rate and current loops. Writes the motor
+    voltage and the current demand. ``inner``: :meth:`CascadedController.inner_arrays`."""
+    cascaded_before_force_loop(k, inner, angle_rad, current_a, force_n)
+    if k % inner[6][3] == 0:
+        cascaded_force_loop(t_s, inner, demand_n, wheel_direction)
+    cascaded_after_force_loop(k, inner, current_a, voltage_v, current_demand_a)
+
+
 class SpeedObserver:
     """Luenberger observer of motor angle, speed and load torque from encoder and current.
 
@@ -474,8 +486,8 @@ class CascadedController(BrakeController):
         self.observer.reset(np.zeros(b))
         #: The base-rate loops' float states (rows :data:`INNER_ROWS`), shape (7, B).
         self._rows = np.zeros((len(INNER_ROWS), b))
-        #: ``(samples in the force sum, rate decimation, current decimation)``.
-        self._counts = np.array([0, self._n_rate, self._n_current], dtype=np.int64)
+        #: ``(samples in the force sum, rate, current and force decimation)``.
+        self._counts = np.array([0, self._n_rate, self._n_current, self._n_force], dtype=np.int64)
         self._rate_limited = np.zeros(b, dtype=bool)
         #: The force loop's states (rows :data:`FORCE_ROWS`), shape (4, B).
         self._force_state = np.zeros((len(FORCE_ROWS), b))
@@ -516,14 +528,10 @@ class CascadedController(BrakeController):
         if not self._initialised:
             self.start(m)
         k = self.sample_index
-        inner = self.inner_arrays()
-        current = np.asarray(m.motor_current_a, dtype=float)
-        cascaded_before_force_loop(k, inner, np.asarray(m.motor_angle_rad, dtype=float), current,
-                                   np.asarray(m.clamp_force_n, dtype=float))
-        if k % self._n_force == 0:
-            self.outer_sample(t_s, demand_n, m.wheel_direction)
-        voltage = np.empty(self.batch_size)
-        cascaded_after_force_loop(k, inner, current, voltage, np.empty(self.batch_size))
+        b = self.batch_size
+        voltage = np.empty(b)
+        cascaded_step(k, float(t_s), self.inner_arrays(), np.broadcast_to(np.asarray(demand_n, dtype=float), (b,)),
+                      *measurement_arrays(m), voltage, np.empty(b))
         self.sample_index = k + 1
         return voltage
 
@@ -538,16 +546,8 @@ class CascadedController(BrakeController):
         self._initialised = True
 
     def native_parts(self) -> NativeParts:
-        """The compiled base-rate loops for :mod:`ewb_mj.native_loop`."""
-        return NativeParts(cascaded_before_force_loop, cascaded_force_loop, cascaded_after_force_loop,
-                           self.inner_arrays(), self._n_force, self.trajectory_n, self.diagnosis_flag)
-
-    def outer_sample(self, t_s: float, demand_n: np.ndarray, wheel_direction: np.ndarray) -> None:
-        """The force loop's sample at ``t_s`` on the decimated force reading (the mean of the
-        readings since the last sample; the sum is restarted)."""
-        b = self.batch_size
-        cascaded_force_loop(float(t_s), self.inner_arrays(), np.broadcast_to(np.asarray(demand_n, dtype=float), (b,)),
-                            np.broadcast_to(np.asarray(wheel_direction, dtype=float), (b,)))
+        """The compiled cascade for :mod:`ewb_mj.native_loop`."""
+        return NativeParts(cascaded_step, self.inner_arrays(), self.trajectory_n, self.diagnosis_flag)
 
     @property
     def motor_speed_estimate_rad_s(self) -> np.ndarray:

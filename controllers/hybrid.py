@@ -16,7 +16,6 @@ from __future__ import annotations
 import numpy as np
 
 from ewb_mj.params import BrakeParameters
-from ewb_mj.plant import Measurement
 
 from .cascaded import CurrentLoop
 from .state_feedback import StateFeedbackController
@@ -51,19 +50,20 @@ class HybridController(StateFeedbackController):
         super().__init__(params, base_period_s, sample_time_s=sample_time_s, outer_pi=True,
                          current_limit_a=current_limit_a, design_options=opts, **options)
         self.name = "hybrid"
+        self._config[8] = 1.0  # the command is a current demand, clipped to +-current_limit_a
 
     def reset(self, batch_size: int) -> None:
         super().reset(batch_size)
         self.current_loop.reset(self.batch_size)
-        self.current_demand_a = np.zeros(self.batch_size)
 
-    def _limit(self, u: np.ndarray, current_a: np.ndarray, speed_rad_s: np.ndarray) -> np.ndarray:
-        """Current limiting by limiting the current demand."""
-        return np.clip(u, -self.current_limit_a, self.current_limit_a)
+    @property
+    def current_demand_a(self) -> np.ndarray:
+        """Current demand of the state feedback, A (after limiting)."""
+        return self._rows[5]
 
-    def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:
-        self.current_demand_a = super().update(t_s, demand_n, measurement)
-        return self.current_loop.update(self.current_demand_a, measurement.motor_current_a, self._x_hat[:, 3])
+    def _current_loop_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cl = self.current_loop
+        return cl.integral_v, cl.saturated, cl.gains
 
 
 def make_hybrid(params: BrakeParameters, base_period_s: float = 1e-4, **options) -> HybridController:

@@ -31,15 +31,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from ewb_mj.native_loop import NativeParts, measurement_arrays
 from ewb_mj.params import BrakeParameters
 from ewb_mj.plant import Measurement
 from ewb_mj.reduced import ReducedModel, reduced_model
 
 from .base import BrakeController
-from .trajectory import TrajectoryGenerator
+from .cascaded import current_loop_update
+from .trajectory import TrajectoryGenerator, tg_diagnose_member, tg_update_member
 
 __all__ = [
     "StateFeedbackDesign",
@@ -264,6 +267,139 @@ def closed_loop_static_gain(p: BrakeParameters, design: StateFeedbackDesign, mu_
     return np.array(out)
 
 
+# --- compiled base sample ------------------------------------------------------------------
+#: Layout of the controller's ``config`` array (for :func:`state_feedback_step`).
+SF_CONFIG = ("base_period_s", "reference_time_constant_s", "sample_time_s", "decimation", "outer_pi", "pi_gain",
+             "pi_integral_per_s", "release_threshold_n", "current_limiting", "current_limit_a",
+             "motor_torque_constant_nm_per_a", "motor_resistance_ohm", "supply_voltage_v", "power_limit_w")
+#: Rows of the controller's float state array (shape (len, B)).
+SF_ROWS = ("direction_sign", "reference_n", "reference_rate_n_s", "force_integral_n_s", "pi_integral_n",
+           "command", "regulated_reference_n")
+_SIGN, _REF, _REF_RATE, _Z, _PI, _U, _REGULATED = range(7)
+
+
+@numba.njit(cache=True)
+def _limit_command(u, speed_rad_s, cfg):  # pragma: no cover
+    """The limiter: model-based current (and power) limit on a voltage, or a current clip."""
+    limit_a = cfg[9]
+    if cfg[8] != 0.0:
+        return min(max(u, -limit_a), limit_a)
+    k_m, r, supply, power = cfg[10], cfg[11], cfg[12], cfg[13]
+    # The voltage that would hold the current at the limit at the estimated speed:
+    # u = k_M omega +- R_M I_max.
+    back_emf = k_m * speed_rad_s
+    u = min(max(u, back_emf - r * limit_a), back_emf + r * limit_a)
+    if not math.isnan(power):
+        # u i <= P_max, with i from the motor's steady state at this voltage.
+        i_next = (u - back_emf) / r
+        if u * i_next > power:
+            # Solve u (u - e) / R = P for the root nearest the back-EMF.
+            disc = math.sqrt(back_emf * back_emf + 4.0 * r * power)
+            u = 0.5 * (back_emf + disc) if i_next > 0 else 0.5 * (back_emf - disc)
+    return min(max(u, -supply), supply)
+
+
+@numba.njit(cache=True)
+def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a, wheel_direction, voltage_v,
+                        current_demand_a):  # pragma: no cover
+    """Base sample ``k`` at ``t_s`` of the PI state feedback for a batch (``arrays``:
+    :meth:`StateFeedbackController.inner_arrays`).
+
+    Every base sample: the wheel's direction, the trajectory generator, the comfort
+    shaping and the diagnosis against the shaped reference. Every ``decimation``
+    samples: the filter-form Kalman step (in degraded mode, once the force reading is
+    found frozen, on the filter's own force prediction), the regulator
+    ``u = a0 + a1 F_ref - K x_hat - k_i z``, the limiter and the conditional
+    integrators. With a current loop (hybrid) the command is a current demand and the
+    PI current loop turns it into the voltage every base sample.
+    """
+    rows, x_hat, counts, cfg, tg = arrays[0], arrays[1], arrays[2], arrays[3], arrays[4]
+    trajectory_log, flag_log, time_log = arrays[5], arrays[6], arrays[7]
+    mats, vecs, scalars = arrays[8], arrays[9], arrays[10]
+    dt, tau, ts = cfg[0], cfg[1], cfg[2]
+    regulate = counts[0] % counts[1] == 0
+    counts[0] += 1
+    n = x_hat.shape[1]
+    x_pred = np.empty(n)
+    for b in range(rows.shape[1]):
+        w = wheel_direction[b]
+        if w != 0:
+            rows[_SIGN, b] = np.sign(w)
+        tg_update_member(tg, b, t_s, demand_n[b], rows[_SIGN, b])
+        target = tg[0][b]
+        # Comfort shaping: a critically damped second-order reference model, the last
+        # stage of the trajectory generator: the loop follows it, so it is what is
+        # logged and diagnosed against.
+        if tau <= 0:
+            rows[_REF, b] = target
+        else:
+            wn = 1.0 / tau
+            acc = wn * wn * (target - rows[_REF, b]) - 2.0 * wn * rows[_REF_RATE, b]
+            rows[_REF_RATE, b] = rows[_REF_RATE, b] + dt * acc
+            rows[_REF, b] = rows[_REF, b] + dt * rows[_REF_RATE, b]
+        r = rows[_REF, b]
+        trajectory_log[b] = r
+        tg_diagnose_member(tg, b, t_s, r, force_n[b])
+        flag_log[b] = tg[3][b]
+        time_log[b] = tg[4][b]
+        if regulate:
+            # Degraded mode once the diagnosis has found the force reading frozen (a stuck
+            # sensor): the filter replaces the reading by its own prediction and the force
+            # integrators are held. A tracking deviation alone keeps the sensor in the loop.
+            failed = tg[3][b] and tg[5][b] == 2
+            d = 0 if rows[_SIGN, b] >= 0 else 1
+            ad, p_mat, l_mat = mats[d, 0], mats[d, 1], mats[d, 2]
+            bd, bp, c_vec, k_vec, c0, ed = vecs[d, 0], vecs[d, 1], vecs[d, 2], vecs[d, 3], vecs[d, 4], vecs[d, 5]
+            ki, a0, a1, f0 = scalars[d, 0], scalars[d, 1], scalars[d, 2], scalars[d, 3]
+            u_old = rows[_U, b]
+            y0, y1, y2 = force_n[b], angle_rad[b], current_a[b]
+            f_meas = y0
+            if failed:
+                f_pred = f0
+                for i in range(n):
+                    acc_i = 0.0
+                    for j in range(n):
+                        acc_i += x_hat[b, j] * ad[i, j]
+                    f_pred += (acc_i + u_old * bd[i] + ed[i]) * c0[i]
+                y0 = f_pred
+                f_meas = f_pred
+            for i in range(n):
+                acc_i = 0.0
+                for j in range(n):
+                    acc_i += x_hat[b, j] * p_mat[i, j]
+                x_pred[i] = acc_i + u_old * bp[i] + c_vec[i] + (y0 * l_mat[i, 0] + y1 * l_mat[i, 1] + y2 * l_mat[i, 2])
+            kx = 0.0
+            for i in range(n):
+                x_hat[b, i] = x_pred[i]
+                kx += x_pred[i] * k_vec[i]
+            error = 0.0 if failed else r - f_meas
+            outer_pi = cfg[4] != 0.0
+            f_ref = r + cfg[5] * error + rows[_PI, b] if outer_pi else r
+            u = a0 + a1 * f_ref - kx - ki * rows[_Z, b]
+            u_lim = _limit_command(u, x_hat[b, 3], cfg)
+            if outer_pi:
+                # Conditional integration: hold the integrators while the command is limited,
+                # and keep them at zero while released: the force sensor reads only positive
+                # forces, so an integral at zero demand would wind the wedge onto the other flank.
+                if r < cfg[7]:
+                    rows[_Z, b] = 0.0
+                    rows[_PI, b] = 0.0
+                elif abs(u_lim - u) < 1e-9:
+                    rows[_Z, b] = rows[_Z, b] + ts * error
+                    rows[_PI, b] = rows[_PI, b] + ts * cfg[6] * error
+            rows[_U, b] = u_lim
+            rows[_REGULATED, b] = r
+    if cfg[8] != 0.0:
+        # Hybrid: the command is the current demand of the PI current loop.
+        current_loop_update(arrays[11], arrays[12], arrays[13], rows[_U], current_a, x_hat[:, 3], voltage_v)
+        for b in range(rows.shape[1]):
+            current_demand_a[b] = rows[_U, b]
+    else:
+        for b in range(rows.shape[1]):
+            voltage_v[b] = rows[_U, b]
+            current_demand_a[b] = np.nan
+
+
 class StateFeedbackController(BrakeController):
     """PI state feedback with trajectory generator and model-based current limiter.
 
@@ -314,6 +450,18 @@ class StateFeedbackController(BrakeController):
             -1: design_state_feedback(params, direction="backward", sample_time_s=ts, **opts),
         }
         self._fast = {sign: self._precompute(d) for sign, d in self.designs.items()}
+        # Both directions' matrices stacked for the kernel: index 0 forward, 1 backward.
+        gs = (self._fast[1], self._fast[-1])
+        self._matrices = np.array([[g["Ad"], g["P"], np.pad(g["L"], ((0, 0), (0, g["P"].shape[1] - g["L"].shape[1])))]
+                                   for g in gs])
+        self._vectors = np.array([[g["Bd"], g["Bp"], g["c"], g["K"], g["C0"], g["ed"]] for g in gs])
+        self._scalars = np.array([[float(g["ki"]), float(g["a0"]), float(g["a1"]), float(g["f0"])] for g in gs])
+        p = params
+        self._config = np.array([
+            base_period_s, self.reference_time_constant_s, ts, float(self.decimation), float(outer_pi), self.pi_gain,
+            self.pi_integral_per_s, self.release_threshold_n, 0.0, self.current_limit_a,
+            p.motor_torque_constant_nm_per_a, p.motor_resistance_ohm, p.supply_voltage_v,
+            math.nan if power_limit_w is None else float(power_limit_w)])
         self.trajectory = TrajectoryGenerator(params, mode=trajectory_mode, sample_time_s=base_period_s,
                                               current_limit_a=current_limit_a)
         if not outer_pi:
@@ -328,88 +476,44 @@ class StateFeedbackController(BrakeController):
         super().reset(batch_size)
         b = self.batch_size
         self.trajectory.reset(b)
-        self._sign = np.ones(b)
+        #: The float states (rows :data:`SF_ROWS`), shape (7, B).
+        self._rows = np.zeros((len(SF_ROWS), b))
+        self._rows[_SIGN] = 1.0
         self._x_hat = np.zeros((b, self.designs[1].Ad.shape[0]))
-        self._z = np.zeros(b)
-        self._pi_integral = np.zeros(b)
-        self._u = np.zeros(b)
-        self._ref = np.zeros(b)
-        self._ref_rate = np.zeros(b)
-        self._count = 0
-        self.reference_n = np.zeros(b)
+        #: ``(base samples done, decimation)``.
+        self._counts = np.array([0, self.decimation], dtype=np.int64)
+        self._no_current_loop = (np.zeros(b), np.zeros(b, dtype=bool), np.zeros(4))
 
-    # --- pieces --------------------------------------------------------------------------
-    def _shape(self, target_n: np.ndarray) -> np.ndarray:
-        """Comfort shaping: a critically damped second-order reference model."""
-        tau = self.reference_time_constant_s
-        if tau <= 0:
-            self._ref = target_n.copy()
-            return self._ref
-        dt = self.base_period_s
-        w = 1.0 / tau
-        acc = w * w * (target_n - self._ref) - 2.0 * w * self._ref_rate
-        self._ref_rate = self._ref_rate + dt * acc
-        self._ref = self._ref + dt * self._ref_rate
-        return self._ref
+    @property
+    def reference_n(self) -> np.ndarray:
+        """The shaped reference of the last regulator sample, N."""
+        return self._rows[_REGULATED]
 
-    def _limit(self, u: np.ndarray, current_a: np.ndarray, speed_rad_s: np.ndarray) -> np.ndarray:
-        """Model-based current (and power) limiter on the voltage command.
+    @property
+    def sample_index(self) -> int:
+        """Base samples done since the reset."""
+        return int(self._counts[0])
 
-        The voltage that would hold the current at the limit at the present
-        (estimated) speed bounds the command: ``u = k_M omega +- R_M I_max``.
-        """
-        p = self.params
-        back_emf = p.motor_torque_constant_nm_per_a * speed_rad_s
-        hi = back_emf + p.motor_resistance_ohm * self.current_limit_a
-        lo = back_emf - p.motor_resistance_ohm * self.current_limit_a
-        u = np.clip(u, lo, hi)
-        if self.power_limit_w is not None:
-            # u i <= P_max, with i from the motor's steady state at this voltage.
-            i_next = (u - back_emf) / p.motor_resistance_ohm
-            over = u * i_next > self.power_limit_w
-            if np.any(over):
-                # Solve u (u - e) / R = P for the root nearest the back-EMF.
-                disc = np.sqrt(back_emf**2 + 4.0 * p.motor_resistance_ohm * self.power_limit_w)
-                root = np.where(i_next > 0, 0.5 * (back_emf + disc), 0.5 * (back_emf - disc))
-                u = np.where(over, root, u)
-        return np.clip(u, -p.supply_voltage_v, p.supply_voltage_v)
+    @sample_index.setter
+    def sample_index(self, value: int) -> None:
+        self._counts[0] = value
 
-    def _regulate(self, g: dict, sel, y_all: np.ndarray, ref: np.ndarray, m: Measurement) -> np.ndarray:
-        """Kalman update, regulator, limiter and integrators for the members ``sel``."""
-        y = y_all[sel, : g["ny"]]
-        r = ref[sel]
-        f_meas = m.clamp_force_n[sel]
-        flagged = self._sensor_failed[sel]
-        if np.any(flagged):
-            # Degraded mode once the diagnosis has found the force reading frozen
-            # (a stuck sensor): the filter replaces the reading by its own
-            # prediction, so it runs on the motor angle and current alone, and
-            # the force integrators are held. A tracking deviation alone (the
-            # force lagging the trajectory) keeps the sensor in the loop.
-            x_pred = self._x_hat[sel] @ g["Ad"].T + np.outer(self._u[sel], g["Bd"]) + g["ed"]
-            f_pred = x_pred @ g["C0"] + g["f0"]
-            y = y.copy()
-            y[:, 0] = np.where(flagged, f_pred, y[:, 0])
-            f_meas = np.where(flagged, f_pred, f_meas)
-        x_hat = self._x_hat[sel] @ g["P"].T + np.outer(self._u[sel], g["Bp"]) + g["c"] + y @ g["L"].T
-        self._x_hat[sel] = x_hat
-        error = np.where(flagged, 0.0, r - f_meas)
-        f_ref = r + self.pi_gain * error + self._pi_integral[sel] if self.outer_pi else r
-        z = self._z[sel]
-        u = g["a0"] + g["a1"] * f_ref - x_hat @ g["K"] - g["ki"] * z
-        u_lim = self._limit(u, m.motor_current_a[sel], x_hat[:, 3])
-        if self.outer_pi:
-            # Conditional integration: hold the integrators while the command is
-            # limited, and keep them at zero while released: the force sensor
-            # reads only positive forces (its noise is clipped at 0), so an
-            # integral at zero demand would wind the wedge onto the other flank.
-            released = r < self.release_threshold_n
-            free = (np.abs(u_lim - u) < 1e-9) & ~released
-            keep = ~released
-            self._z[sel] = keep * (z + free * (self.sample_time_s * error))
-            self._pi_integral[sel] = keep * (self._pi_integral[sel]
-                                             + free * (self.sample_time_s * self.pi_integral_per_s * error))
-        return u_lim
+    def inner_arrays(self) -> tuple:
+        """The arrays :func:`state_feedback_step` reads and updates in place."""
+        return (self._rows, self._x_hat, self._counts, self._config, self.trajectory.arrays, self.trajectory_n,
+                self.diagnosis_flag, self.diagnosis_time_s, self._matrices, self._vectors, self._scalars,
+                *self._current_loop_arrays())
+
+    def _current_loop_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(integral, saturated, gains)`` of a current loop after the regulator (none here: unused)."""
+        return self._no_current_loop
+
+    def native_parts(self) -> NativeParts:
+        """The compiled base sample for :mod:`ewb_mj.native_loop`."""
+        return NativeParts(state_feedback_step, self.inner_arrays(), self.trajectory_n, self.diagnosis_flag)
+
+    def start(self, measurement: Measurement) -> None:
+        """Nothing to initialise from the first measurement (the filter starts at rest)."""
 
     @staticmethod
     def _precompute(d: StateFeedbackDesign) -> dict:
@@ -422,35 +526,12 @@ class StateFeedbackController(BrakeController):
         }
 
     def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:
-        m = measurement
-        wheel = np.asarray(m.wheel_direction, dtype=float)
-        self._sign = np.where(wheel != 0, np.sign(wheel), self._sign)
-        traj = self.trajectory.update(t_s, demand_n, self._sign)
-        ref = self._shape(traj)
-        # The comfort shaping is the last stage of the trajectory generator: the
-        # loop follows ``ref``, so that is what is logged and diagnosed against.
-        self.trajectory_n = ref.copy()
-        self.diagnosis_flag = self.trajectory.diagnose_against(t_s, ref, m.clamp_force_n).copy()
-        self.diagnosis_time_s = self.trajectory.diagnosis_time_s.copy()
-        causes = self.trajectory.diagnosis_cause
-        self._sensor_failed = self.diagnosis_flag & np.array([c == "frozen" for c in causes]) \
-            if np.any(self.diagnosis_flag) else np.zeros(self.batch_size, dtype=bool)
-        self._count += 1
-        if (self._count - 1) % self.decimation:
-            return self._u
-        y_all = np.column_stack([m.clamp_force_n, m.motor_angle_rad, m.motor_current_a])
-        first = self._sign[0]
-        if np.all(self._sign == first):
-            u_new = self._regulate(self._fast[int(first)], slice(None), y_all, ref, m)
-        else:
-            u_new = np.empty(self.batch_size)
-            for sign in (1, -1):
-                sel = np.flatnonzero(self._sign == sign)
-                if sel.size:
-                    u_new[sel] = self._regulate(self._fast[sign], sel, y_all, ref, m)
-        self._u = u_new
-        self.reference_n = ref.copy()
-        return self._u
+        b = self.batch_size
+        voltage = np.empty(b)
+        state_feedback_step(self.sample_index, float(t_s), self.inner_arrays(),
+                            np.broadcast_to(np.asarray(demand_n, dtype=float), (b,)), *measurement_arrays(measurement),
+                            voltage, np.empty(b))
+        return voltage
 
 
 def make_state_feedback(params: BrakeParameters, base_period_s: float = 1e-4, **options) -> StateFeedbackController:

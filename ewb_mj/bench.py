@@ -7,12 +7,14 @@ processes load the machine):
 * ``bare_physics``: microseconds per ``mj_step`` of the caliper model at its
   timestep, stepped in C (``mj_step(m, d, nstep)``) from a clamped state, and
   the real-time factor that gives;
-* ``closed_loop``: one closed-loop run of the ``step`` scenario per controller
-  on the batched multibody plant with one simulation (``plant="batch"``) and on
-  the Python-loop plant (``plant="loop"``, :class:`~ewb_mj.mujoco_plant.MujocoPlant`):
-  real-time factor (simulated s per wall s), microseconds per control period,
-  and the wall time over the bare ``mj_step`` loop of the same number of steps
-  (``wall_over_bare``: the cost of everything Python does in the loop);
+* ``closed_loop``: one closed-loop run of the ``step`` scenario per controller,
+  three ways: compiled (``plant="compiled"``: :class:`~ewb_mj.mujoco_plant.MujocoPlant`
+  run by :mod:`ewb_mj.native_loop`, the default of every single run), the same
+  plant stepped by the Python loop (``plant="python"``, ``native=False``) and the
+  batched plant with one simulation (``plant="batch"``): real-time factor
+  (simulated s per wall s), microseconds per control period, and the wall time
+  over the bare ``mj_step`` loop of the same number of steps (``wall_over_bare``:
+  the cost of the controller, sensors and plant bookkeeping in the loop);
 * ``batched``: the cascaded controller on batches of simulations: simulated
   seconds (summed over the batch) per wall second, the same for the bare batched
   physics (``mujoco.batch.Batch.step(nstep=...)``), the Python share on top of
@@ -106,13 +108,13 @@ def _scenario(p: BrakeParameters, duration_s: float, batch: int):
 
 
 def closed_loop(p: BrakeParameters, controller, plant_factory: Callable, duration_s: float,
-                batch: int = 1) -> Callable[[], object]:
+                batch: int = 1, native: bool = True) -> Callable[[], object]:
     """One closed-loop run of the step scenario (a function to time)."""
     from .runner import run_closed_loop
 
     scenario = _scenario(p, duration_s, batch)
     plant = plant_factory(scenario)
-    return lambda: run_closed_loop(plant, controller, scenario)
+    return lambda: run_closed_loop(plant, controller, scenario, native=native)
 
 
 def bare_batch(p: BrakeParameters, batch: int, n_steps: int, nthread: int) -> Callable[[], None]:
@@ -156,7 +158,7 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
     repeats = repeats or (2 if quick else 3)
     nthread = nthread or os.cpu_count() or 1
     dt = p.timestep_s
-    loop_s = 0.005 if quick else 0.2
+    loop_s = 0.005 if quick else 0.5
     batch_s = 0.002 if quick else 0.05
     out: dict = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
@@ -173,9 +175,13 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
     for name in controllers:
         ctrl = make_controller(name, p)
         entry = {}
-        kinds = {"batch": lambda s: BatchMujocoPlant(p, s.batch_size, nthread=1, tanh="libm"),
-                 "loop": lambda s: MujocoPlant(p, s.batch_size)}
-        walls = _median_times([closed_loop(p, ctrl, f, loop_s) for f in kinds.values()], repeats)
+        kinds = {"compiled": (lambda s: MujocoPlant(p, s.batch_size), True),
+                 "python": (lambda s: MujocoPlant(p, s.batch_size), False),
+                 "batch": (lambda s: BatchMujocoPlant(p, s.batch_size, nthread=1, tanh="libm"), True)}
+        runs = [closed_loop(p, ctrl, f, loop_s, native=native) for f, native in kinds.values()]
+        for run in runs:
+            run()  # compile (or load) the kernels, warm the caches
+        walls = _median_times(runs, repeats)
         for kind, (wall, cpu) in zip(kinds, walls, strict=True):
             entry[kind] = {"realtime_factor": loop_s / wall, "us_per_step": wall / n_loop * 1e6,
                            "cpu_us_per_step": cpu / n_loop * 1e6,
@@ -223,11 +229,11 @@ def format_table(r: dict) -> str:
     lines.append(f"bare physics: {b['us_per_step']:.2f} us per mj_step  ({b['realtime_factor']:.2f}x real time; "
                  f"CPU {b['cpu_us_per_step']:.2f} us)")
     lines += ["", "closed loop, one simulation (step scenario)",
-              f"  {'controller':22s} {'plant':6s} {'x real time':>11s} {'us/step':>9s} {'wall/bare':>10s} "
+              f"  {'controller':22s} {'plant':8s} {'x real time':>11s} {'us/step':>9s} {'wall/bare':>10s} "
               f"{'cpu us/step':>12s}"]
     for name, entry in r["closed_loop"].items():
         for kind, e in entry.items():
-            lines.append(f"  {name:22s} {kind:6s} {e['realtime_factor']:11.3f} {e['us_per_step']:9.1f} "
+            lines.append(f"  {name:22s} {kind:8s} {e['realtime_factor']:11.3f} {e['us_per_step']:9.1f} "
                          f"{e['wall_over_bare']:10.2f} {e['cpu_us_per_step']:12.1f}")
     lines += ["", f"batched (cascaded, {m['nthread']} threads): simulated s per wall s",
               f"  {'batch':>6s} {'closed loop':>12s} {'bare':>9s} {'us/sim-step':>12s} {'python %':>9s} "

@@ -1,15 +1,16 @@
-"""The compiled closed loop: one multibody simulation and a controller's base-rate loops in numba.
+"""The compiled closed loop: one multibody simulation and its controller in numba.
 
 :func:`ewb_mj.runner.run_closed_loop` hands a run to :func:`run_native` when it
 can (:func:`native_eligible`): a single :class:`ewb_mj.mujoco_plant.MujocoPlant`
-simulation, a controller with compiled base-rate loops, a scenario whose mu,
-disc speed and faults do not change during the run, and no per-sample hook.
-Everything runs compiled: the controller's loops (e.g. the cascaded controller's
-observer, current, rate and force loops with its trajectory generator), the plant's
-pad friction and screw loss, ``mj_step``, the divergence checks, the sensors and
-the recording of every column of :data:`ewb_mj.runner.COLUMNS`. Python takes over
-every ``CHECK_INTERVAL_S`` of simulated time for the plant's full divergence check
-and the progress report.
+simulation, a controller with compiled loops (all of :mod:`controllers` have
+them), a scenario without faults or fail-safe (mu and the bench drum's speed may
+change, as in ``fade`` and ``reversal``), and no per-sample hook. Everything runs
+compiled: the controller (e.g. the cascaded controller's observer, current, rate
+and force loops with its trajectory generator), the plant's pad friction and
+screw loss, ``mj_step``, the divergence checks, the sensors and the recording of
+every column of :data:`ewb_mj.runner.COLUMNS`. Python takes over every
+``CHECK_INTERVAL_S`` of simulated time for the plant's full divergence check and
+the progress report.
 
 The kernels are the same functions the Python path calls (:mod:`ewb_mj.native`,
 the controllers' kernels) and the sensor noise is the same random stream drawn
@@ -30,50 +31,55 @@ import numpy as np
 
 from .native import advance_caliper, sensor_readings
 
-__all__ = ["NativeParts", "native_eligible", "run_native", "NATIVE_COLUMNS"]
+__all__ = ["NativeParts", "native_eligible", "run_native", "NATIVE_COLUMNS", "measurement_arrays"]
 
 
 class NativeParts(NamedTuple):
-    """A controller's compiled loops.
+    """A controller's compiled base sample.
 
     Attributes
     ----------
-    before_outer : ``before_outer(k, arrays, angle_rad, current_a, force_n)``: sample ``k``
-        up to the outer loop (numba function; readings of shape (B,)).
-    outer : ``outer(t_s, arrays, demand_n, wheel_direction)``: the outer loop's sample.
-    after_outer : ``after_outer(k, arrays, current_a, voltage_v, current_demand_a)``: the rest of
-        sample ``k``; writes the voltage and the current demand (NaN: none).
-    arrays : the tuple of arrays they update in place.
-    outer_every : base samples between two outer-loop samples.
+    step : ``step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a, wheel_direction,
+        voltage_v, current_demand_a)``: base sample ``k`` at ``t_s`` for a batch (a numba
+        function; arrays of shape (B,)); writes the motor voltage and the current demand
+        (NaN where the controller has none). The controller's ``update`` calls the same function.
+    arrays : the tuple of arrays it updates in place.
     trajectory_n, diagnosis_flag : the controller's logged arrays (updated in place).
     """
 
-    before_outer: Callable
-    outer: Callable
-    after_outer: Callable
+    step: Callable
     arrays: tuple
-    outer_every: int
     trajectory_n: np.ndarray
     diagnosis_flag: np.ndarray
+
+
+def measurement_arrays(m) -> tuple[np.ndarray, ...]:
+    """A :class:`ewb_mj.plant.Measurement` as the kernels take it: ``(force, angle, current,
+    wheel direction)``, float arrays of shape (B,)."""
+    return tuple(np.asarray(v, dtype=float) for v in (m.clamp_force_n, m.motor_angle_rad, m.motor_current_a,
+                                                      m.wheel_direction))
 
 
 #: The columns the compiled loop records, in the order of its record array.
 NATIVE_COLUMNS = ("clamp_force_n", "clamp_force_measured_n", "motor_angle_rad", "motor_angle_measured_rad",
                   "motor_speed_rad_s", "motor_current_a", "motor_current_demand_a", "motor_voltage_v",
                   "motor_power_w", "battery_current_a", "wedge_position_m", "brake_torque_nm", "disc_speed_rad_s",
-                  "wheel_direction", "demand_n", "trajectory_n", "diagnosis_flag")
+                  "wheel_direction", "demand_n", "trajectory_n", "diagnosis_flag", "mu")
 _DIVERGED = 1
 
 
 @numba.njit(cache=True)
-def _run_steps(k0, n, dt, before, outer, after, arrays, outer_every, trajectory_n, diagnosis_flag, demand_n,
-               plant_views, normal_filtered_n, pad_friction_n, pad_normal_n, index, config, mu, voltage_limit_v,
+def _run_steps(k0, n, dt, controller_step, arrays, trajectory_n, diagnosis_flag, demand_n, mu_steps, disc_steps,
+               disc_actuator, plant_views, normal_filtered_n, pad_friction_n, pad_normal_n, index, config,
+               voltage_limit_v,
                qpos, qvel, act, warning_number, warnings_seen, state_index, caliper, noise, sensor_config, reading,
                record, row0, record_every, power_config):  # pragma: no cover
     """Closed-loop steps ``k0 .. k0 + n - 1`` of one simulation.
 
-    ``demand_n``: the demand at every step of the run, N; ``reading``: (4, 1) the last
-    measurement (force, angle, current, direction), updated. Returns ``(steps done,
+    ``demand_n``, ``mu_steps``, ``disc_steps``: the demand (N), the friction coefficient and
+    the bench drum's speed demand (rad/s; ``disc_actuator`` < 0: a free disc) at every
+    step of the run; ``reading``: (4, 1) the last measurement (force, angle, current,
+    direction), updated. Returns ``(steps done,
     next row, status, last voltage)``; status 1: diverged in the last step done.
     """
     model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, dqvel, biasprm = plant_views
@@ -89,11 +95,11 @@ def _run_steps(k0, n, dt, before, outer, after, arrays, outer_every, trajectory_
     u = 0.0
     for i in range(n):
         k = k0 + i
-        before(k, arrays, angle_r, current_r, force_r)
         demand[0] = demand_n[k]
-        if k % outer_every == 0:
-            outer(k * dt, arrays, demand, direction_r)
-        after(k, arrays, current_r, voltage, current_demand)
+        mu = mu_steps[k]
+        if disc_actuator >= 0:
+            ctrl[disc_actuator] = disc_steps[k]
+        controller_step(k, k * dt, arrays, demand, force_r, angle_r, current_r, direction_r, voltage, current_demand)
         u = min(max(voltage[0], -voltage_limit_v), voltage_limit_v)
         advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, dqvel, biasprm,
                         normal_filtered_n, pad_friction_n, index, config, u, mu)
@@ -123,26 +129,31 @@ def _run_steps(k0, n, dt, before, outer, after, arrays, outer_every, trajectory_
             r[11] = (pad_friction_n[0] + pad_friction_n[1]) * radius_m
             r[12], r[13] = qvel[disc_v], direction_r[0]
             r[14], r[15], r[16] = demand[0], trajectory_n[0], 1.0 if diagnosis_flag[0] else 0.0
+            r[17] = mu
             row += 1
     return n, row, 0, u
 
 
-def native_eligible(plant, controller, scenario, *, varying: bool, on_sample, fail_safe: bool) -> bool:
-    """Whether :func:`run_native` can run this closed loop (else the Python loop does)."""
+def native_eligible(plant, controller, scenario, *, on_sample=None) -> bool:
+    """Whether :func:`run_native` can run this closed loop (else the Python loop does): one
+    :class:`~ewb_mj.mujoco_plant.MujocoPlant` simulation, a controller with ``native_parts``,
+    no faults and no fail-safe in the scenario, healthy sensors, no ``on_sample`` hook."""
     from .mujoco_plant import MujocoPlant
 
     return (type(plant) is MujocoPlant and plant.batch_size == 1 and hasattr(controller, "native_parts")
-            and not varying and on_sample is None and not fail_safe and plant.sensors.healthy
+            and not scenario.faults and not scenario.fail_safe and on_sample is None and plant.sensors.healthy
             and bool(np.all(plant.available_voltage_v == plant.params.supply_voltage_v)))
 
 
 def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurement, *, n_steps: int,
-               record_every: int, progress: Callable[[int, int], None] | None) -> int:
+               record_every: int, mu_resolution: float, progress: Callable[[int, int], None] | None) -> int:
     """Run the closed loop compiled, filling ``out`` (the runner's arrays); return the rows recorded.
 
-    ``plant`` and ``controller`` are reset and ``measurement`` is the plant's first
-    reading. Raises :class:`ewb_mj.mujoco_plant.SimulationDiverged` as the Python
-    loop would, with ``partial_rows`` set to the rows recorded before the failing step.
+    ``plant`` and ``controller`` are reset, the scenario applied at t = 0, and
+    ``measurement`` is the plant's first reading. A changing mu is applied in steps of
+    ``mu_resolution`` (0: exact), as the Python loop does. Raises
+    :class:`ewb_mj.mujoco_plant.SimulationDiverged` as the Python loop would, with
+    ``partial_rows`` set to the rows recorded before the failing step.
     """
     from .mujoco_plant import SimulationDiverged
 
@@ -162,22 +173,32 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     caliper = np.array([0.0 if linear else 1.0, p.caliper_stiffness_n_per_m, p.caliper_k1_n_per_m,
                         p.caliper_k3_n_per_m3])
     power_config = np.array([p.supply_voltage_v, p.quiescent_current_a, p.effective_radius_m])
-    mu = float(plant.friction_coefficient[0])
+    times = np.arange(n_steps) * dt
+    if scenario.batch_mu is not None:
+        mu_steps = np.full(n_steps, float(scenario.batch_mu[0]))
+    else:
+        mu_steps = scenario.mu.sample(times)
+        if mu_resolution > 0:
+            mu_steps = np.round(mu_steps / mu_resolution) * mu_resolution
+    bench = scenario.disc_mode == "bench"
+    disc_steps = scenario.disc_speed_rad_s.sample(times) if bench else np.zeros(n_steps)
+    disc_actuator = plant._disc_act if bench else -1
     limit = float(plant.available_voltage_v[0])
     check_every = plant._check_every
-    demand = scenario.demand_n.sample(np.arange(n_steps) * dt)
+    demand = scenario.demand_n.sample(times)
     row = 0
     k = 0
     while k < n_steps:
         # Python takes over at the plant's full divergence checks only.
         count = min(n_steps, (k // check_every + 1) * check_every) - k
         done, row, status, u = _run_steps(
-            k, count, dt, parts.before_outer, parts.outer, parts.after_outer, parts.arrays, parts.outer_every,
-            parts.trajectory_n, parts.diagnosis_flag, demand, plant._views[0], plant._normal_filtered[0],
-            plant.pad_friction_n[0], plant.pad_normal_n[0], plant._index, plant._config, mu, limit, d.qpos, d.qvel,
-            d.act, d.warning.number, plant._warnings_seen[0], state_index, caliper, plant.sensors.draw_noise(count),
-            plant.sensors.config, reading, record, row, record_every, power_config)
+            k, count, dt, parts.step, parts.arrays, parts.trajectory_n, parts.diagnosis_flag, demand, mu_steps,
+            disc_steps, disc_actuator, plant._views[0], plant._normal_filtered[0], plant.pad_friction_n[0],
+            plant.pad_normal_n[0], plant._index, plant._config, limit, d.qpos, d.qvel, d.act, d.warning.number,
+            plant._warnings_seen[0], state_index, caliper, plant.sensors.draw_noise(count), plant.sensors.config,
+            reading, record, row, record_every, power_config)
         controller.sample_index = k + done
+        plant.friction_coefficient = np.array([mu_steps[k + done - 1]])
         plant._steps += done
         plant.time_s = plant._steps * dt
         plant.last_voltage_v = np.array([u])
@@ -199,5 +220,4 @@ def _copy_record(out: dict[str, np.ndarray], record: np.ndarray, rows: int, plan
                  record_every: int) -> None:
     for j, name in enumerate(NATIVE_COLUMNS):
         out[name][:rows, 0] = record[:rows, j] if name != "diagnosis_flag" else record[:rows, j] != 0.0
-    out["mu"][:rows, 0] = plant.friction_coefficient[0]
     out["t_s"][:rows] = (np.arange(rows) + 1) * record_every * dt

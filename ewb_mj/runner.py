@@ -136,9 +136,9 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     fail_safe : the release mechanism of a scenario with ``fail_safe`` (None: the default
         :class:`ewb_mj.faults.FailSafeRelease`).
     native : run compiled (:mod:`ewb_mj.native_loop`) where possible: one multibody
-        simulation, a controller with compiled inner loops (cascaded), a scenario without
-        changing mu, disc speed or faults, no ``on_sample``. Same series to the last bit;
-        False: always the Python loop.
+        simulation, a scenario without faults or fail-safe, no ``on_sample`` (every
+        controller has its compiled loops). Same series to the last bit; False: always
+        the Python loop.
 
     Returns
     -------
@@ -189,11 +189,10 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     demand = np.zeros(b)
     nan_current = np.full(b, np.nan)
     failsafe = scenario.fail_safe
-    if native and native_eligible(plant, controller, scenario, varying=varying, on_sample=on_sample,
-                                  fail_safe=failsafe):
+    if native and native_eligible(plant, controller, scenario, on_sample=on_sample):
         try:
             run_native(plant, controller, scenario, out, measurement, n_steps=n_steps, record_every=record_every,
-                       progress=progress)
+                       mu_resolution=float(mu_resolution), progress=progress)
         except SimulationDiverged as exc:
             exc.partial_series = _truncate(out, exc.partial_rows, controller)
             raise

@@ -19,7 +19,7 @@ def test_bench_quick_json(capsys):
     r = json.loads(capsys.readouterr().out)
     assert {"machine", "bare_physics", "closed_loop", "batched", "reduced"} <= set(r)
     assert _positive(r["bare_physics"]["us_per_step"]) and _positive(r["bare_physics"]["realtime_factor"])
-    for kind in ("batch", "loop"):
+    for kind in ("compiled", "python", "batch"):
         e = r["closed_loop"]["cascaded"][kind]
         assert all(_positive(e[k]) for k in ("realtime_factor", "us_per_step", "wall_over_bare", "cpu_us_per_step"))
     assert set(r["batched"]) == {"1", "4"}

@@ -31,21 +31,25 @@ def _assert_same(a: dict, b: dict) -> None:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
-@pytest.mark.parametrize("name, duration_s, record_every", [
-    ("step", 0.25, 1),            # clamp to 10 kN and hold
-    ("reversal", 0.6, 3),         # forward, through the released position, backward
-    ("stop", 0.3, 7),             # free disc braked toward standstill (wheel-speed threshold)
+@pytest.mark.parametrize("controller, name, duration_s, record_every", [
+    ("cascaded", "step", 0.25, 1),            # clamp to 10 kN and hold
+    ("cascaded", "reversal", 0.6, 3),         # forward, through the released position, backward
+    ("cascaded", "stop", 0.3, 7),             # free disc braked toward standstill (wheel-speed threshold)
+    ("state-feedback", "fade", 0.4, 1),       # mu changes during the run
+    ("state-feedback-no-pi", "step", 0.2, 2),
+    ("hybrid", "reversal", 0.6, 1),
 ])
-def test_compiled_loop_is_bit_identical_to_the_python_loop(params, name, duration_s, record_every):
+def test_compiled_loop_is_bit_identical_to_the_python_loop(params, controller, name, duration_s, record_every):
     scenario = build_scenario(name, params, duration_s=duration_s)
-    compiled, plant_c, ctrl_c = _run(params, scenario, "cascaded", True, record_every=record_every)
-    python, plant_p, ctrl_p = _run(params, scenario, "cascaded", False, record_every=record_every)
-    assert native_eligible(plant_c, ctrl_c, scenario, varying=False, on_sample=None, fail_safe=False)
+    compiled, plant_c, ctrl_c = _run(params, scenario, controller, True, record_every=record_every)
+    python, plant_p, ctrl_p = _run(params, scenario, controller, False, record_every=record_every)
+    assert native_eligible(plant_c, ctrl_c, scenario)
     _assert_same(compiled, python)
     # The plant and the controller are left in the same state, so a run can go on either way.
     np.testing.assert_array_equal(plant_c.true_state, plant_p.true_state)
     assert plant_c.time_s == pytest.approx(plant_p.time_s, abs=1e-12)
     np.testing.assert_array_equal(plant_c.last_voltage_v, plant_p.last_voltage_v)
+    np.testing.assert_array_equal(plant_c.friction_coefficient, plant_p.friction_coefficient)
     np.testing.assert_array_equal(plant_c.measure().clamp_force_n, plant_p.measure().clamp_force_n)
     assert ctrl_c.sample_index == ctrl_p.sample_index
     assert compiled["clamp_force_n"].max() > 5e3  # the brake did clamp
@@ -76,12 +80,13 @@ def test_divergence_stops_at_the_same_step_with_the_same_message(params, setting
 def test_runs_it_cannot_take_go_to_the_python_loop(params):
     step = build_scenario("step", params, duration_s=0.01)
     plant, ctrl = MujocoPlant(params), make_controller("cascaded", params)
-    assert native_eligible(plant, ctrl, step, varying=False, on_sample=None, fail_safe=False)
-    assert not native_eligible(plant, ctrl, step, varying=True, on_sample=None, fail_safe=False)  # faults, fade
-    assert not native_eligible(plant, ctrl, step, varying=False, on_sample=lambda *a: None, fail_safe=False)
-    assert not native_eligible(MujocoPlant(params, 2), ctrl, step, varying=False, on_sample=None, fail_safe=False)
+    assert native_eligible(plant, ctrl, step)
+    for faulty in ("stuck-sensor", "power-loss-failsafe", "mu-jump"):
+        assert not native_eligible(plant, ctrl, build_scenario(faulty, params))
+    assert not native_eligible(plant, ctrl, step, on_sample=lambda *a: None)
+    assert not native_eligible(MujocoPlant(params, 2), ctrl, step)
     plant.sensors.noise_scale = 3.0
-    assert not native_eligible(plant, ctrl, step, varying=False, on_sample=None, fail_safe=False)
+    assert not native_eligible(plant, ctrl, step)
     # A fault scenario still runs (in Python) and still finds its fault.
     stuck = build_scenario("stuck-sensor", params)
     out, _, _ = _run(params, stuck, "cascaded", True)
