@@ -139,7 +139,7 @@ INNER_ROWS = ("force_sum_n", "rate_demand_rad_s", "current_ff_a", "accel_ff_a", 
 _FORCE_SUM, _RATE_DEMAND, _CURRENT_FF, _ACCEL_FF, _RATE_INTEGRAL, _CURRENT_DEMAND, _VOLTAGE = range(7)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def observer_update(state, predicted, ad, bd, gain, angle_rad, current_a):  # pragma: no cover
     """Speed observer, one sample for a batch: correct the prediction with the encoder
     angle, then predict the next sample with the current (``state``, ``predicted``: (3, B))."""
@@ -154,7 +154,7 @@ def observer_update(state, predicted, ad, bd, gain, angle_rad, current_a):  # pr
         predicted[2, b] = ad[2, 0] * x0 + ad[2, 1] * x1 + ad[2, 2] * x2 + bd[2] * i
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def current_loop_update(integral_v, saturated, gains, demand_a, current_a, speed_rad_s, voltage_v):  # pragma: no cover
     """PI current loop, one sample for a batch: back-EMF feed-forward, +-U_bat clip and
     conditional integration (no integration that would drive further into the limit).
@@ -171,7 +171,7 @@ def current_loop_update(integral_v, saturated, gains, demand_a, current_a, speed
         voltage_v[b] = voltage
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def rate_loop_update(rows, rate_limited, current_saturated, speed_rad_s, load_torque_nm, gains):  # pragma: no cover
     """PI rate loop with the observer's load torque fed forward, one sample for a batch.
     ``rows``: the :data:`INNER_ROWS` array; ``gains``: ``(kp, ki T_rate, load compensation c, k_M, I_max)``."""
@@ -191,7 +191,7 @@ def rate_loop_update(rows, rate_limited, current_saturated, speed_rad_s, load_to
         rows[_CURRENT_DEMAND, b] = demand
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def cascaded_before_force_loop(k, inner, angle_rad, current_a, force_n):  # pragma: no cover
     """Base sample ``k``, the part before the force loop: observer update and the force
     reading's decimation sum (``inner``: :meth:`CascadedController.inner_arrays`)."""
@@ -202,7 +202,7 @@ def cascaded_before_force_loop(k, inner, angle_rad, current_a, force_n):  # prag
     counts[0] += 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def cascaded_after_force_loop(k, inner, current_a, voltage_v, current_demand_a):  # pragma: no cover
     """Base sample ``k``, the part after the force loop: the rate loop (every ``n_rate``
     samples) and the current loop (every ``n_current``); the voltage goes into ``voltage_v``,
@@ -228,7 +228,7 @@ FORCE_CONFIG = ("force_period_s", "direction_debounce_s", "force_derivative_filt
                 "force_integral_zero_rad_s", "release_guard_gain_per_s", "max_motor_speed_rad_s", "j_over_k")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def cascaded_force_loop(t_s, inner, demand_n, wheel_direction):  # pragma: no cover
     """The force loop's sample at ``t_s`` for a batch, on the decimated force reading (the
     mean of the readings summed since the last sample; the sum restarts).

@@ -278,7 +278,7 @@ SF_ROWS = ("direction_sign", "reference_n", "reference_rate_n_s", "force_integra
 _SIGN, _REF, _REF_RATE, _Z, _PI, _U, _REGULATED = range(7)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _limit_command(u, speed_rad_s, cfg):  # pragma: no cover
     """The limiter: model-based current (and power) limit on a voltage, or a current clip."""
     limit_a = cfg[9]

@@ -80,7 +80,7 @@ TG_CONFIG = ("sample_time_s", "speed_fraction", "acceleration_fraction", "usable
              "force_sensor_range_n")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def tg_update_member(tg, b, t_s, demand_n, direction_sign):  # pragma: no cover
     """Advance member ``b``'s trajectory by one sample toward the demand.
 
@@ -116,7 +116,7 @@ def tg_update_member(tg, b, t_s, demand_n, direction_sign):  # pragma: no cover
     rate[b] = v_new
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def tg_diagnose_member(tg, b, t_s, reference_n, measured_n):  # pragma: no cover
     """Member ``b``'s diagnosis: tracking and frozen-signal checks, latched with time and cause."""
     flag, time_s, cause, exceeded_s, frozen_count, last, cfg = tg[3], tg[4], tg[5], tg[6], tg[7], tg[8], tg[11]

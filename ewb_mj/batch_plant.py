@@ -1,25 +1,15 @@
 """The multibody plant on ``mujoco.batch.Batch``: many simulations stepped together.
 
 :class:`BatchMujocoPlant` is :class:`ewb_mj.mujoco_plant.MujocoPlant` with the
-Python loop over simulations replaced by numpy over the batch axis: per physics
-step it reads the bound ``sensordata``, ``ten_velocity``, ``ten_length`` and
-``qvel`` of every simulation, computes the pads' semi-implicit Coulomb friction
-(control and per-simulation implicit slope in ``actuator_biasprm[:, act, 2]``,
-an expanded model field) and the roller screw's efficiency loss for all of them
-at once, writes the bound ``ctrl`` and calls ``Batch.step`` once, on ``nthread``
-threads. The physics is MujocoPlant's, step by step:
-
-* with ``tanh="libm"`` the friction laws use :func:`math.tanh` (what MujocoPlant
-  uses) and a batch reproduces MujocoPlant bit for bit; batches of up to
-  :data:`SCALAR_MAX` simulations then run the laws as Python scalars, which is
-  faster than numpy on arrays that small;
-* with ``tanh="numpy"`` (faster for large batches) they use :func:`numpy.tanh`,
-  which differs from libm's in the last bit for about a quarter of its
-  arguments: results agree with MujocoPlant to rounding (about 1e-13 relative
-  over a closed-loop run).
-
-By default (``tanh=None``) batches of up to :data:`SCALAR_MAX` use ``libm`` and
-larger ones ``numpy``.
+Python loop over simulations replaced by one compiled kernel over the batch
+(:func:`ewb_mj.native.batch_friction_laws`): per physics step it reads the
+bound ``sensordata``, ``ten_velocity``, ``ten_length`` and ``qvel`` of every
+simulation, computes the pads' semi-implicit Coulomb friction (control and
+per-simulation implicit slope in ``actuator_biasprm[:, act, 2]``, an expanded
+model field) and the roller screw's efficiency loss with MujocoPlant's own
+function (:func:`ewb_mj.native.friction_laws`), writes the bound ``ctrl`` and
+calls ``Batch.step`` once, on ``nthread`` threads. A batch reproduces
+MujocoPlant bit for bit.
 
 Results never depend on ``nthread`` (``mujoco.batch`` is bit-identical to a loop
 at any thread count).
@@ -43,11 +33,11 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from .mujoco_plant import DISC_MODES, SimulationDiverged, compile_model
+from .native import batch_friction_laws
 from .params import BrakeParameters
 from .plant import BrakePlant, ForceSensor, Measurement
 
-__all__ = ["BatchMujocoPlant", "make_batch_plant", "SHARED_FIELDS", "batch_key", "TANH_MODES", "DIVERGE_MODES",
-           "SCALAR_MAX"]
+__all__ = ["BatchMujocoPlant", "make_batch_plant", "SHARED_FIELDS", "batch_key", "DIVERGE_MODES"]
 
 #: Parameter fields every member of one batch must share (sensors, supply and
 #: timestep are read from the batch's parameter set; the laws select code paths).
@@ -64,9 +54,6 @@ SHARED_FIELDS = (
     "timestep_s",
 )
 
-TANH_MODES = ("numpy", "libm")
-#: Largest batch whose friction laws run as Python scalars (``tanh="libm"``).
-SCALAR_MAX = 4
 #: ``raise``: a diverged simulation raises :class:`SimulationDiverged` (as MujocoPlant);
 #: ``freeze``: the diverged simulations stop where they were and are flagged in ``diverged``.
 DIVERGE_MODES = ("raise", "freeze")
@@ -81,18 +68,6 @@ CHECK_INTERVAL_S = 0.01
 def batch_key(p: BrakeParameters) -> tuple:
     """The values of :data:`SHARED_FIELDS`: parameter sets with equal keys can share one batch."""
     return tuple(getattr(p, name) for name in SHARED_FIELDS)
-
-
-def _libm_tanh(x: np.ndarray) -> np.ndarray:
-    """Element-wise :func:`math.tanh` (libm), bit-identical to the scalar loop of MujocoPlant."""
-    return np.fromiter(map(math.tanh, x.ravel().tolist()), dtype=float, count=x.size).reshape(x.shape)
-
-
-def _as_index(ids: np.ndarray) -> slice | np.ndarray:
-    """Consecutive indices as a slice (a view, not a copy, when indexing), else the indices."""
-    if ids.size and np.all(np.diff(ids) == 1):
-        return slice(int(ids[0]), int(ids[-1]) + 1)
-    return ids
 
 
 def _differing_fields(models: Sequence[mujoco.MjModel]) -> list[str]:
@@ -147,8 +122,6 @@ class BatchMujocoPlant(BrakePlant):
     seed : sensor noise seed.
     nthread : threads of the batch (None: ``min(B, os.cpu_count())``); results do not depend on it.
     member_params : one parameter set per simulation (length ``B``), or None.
-    tanh : ``"numpy"`` (fast for large batches), ``"libm"`` (bit-identical to MujocoPlant) or None
-        (``libm`` up to :data:`SCALAR_MAX` simulations, else ``numpy``); see the module docstring.
     common_noise : draw one sensor-noise sample per step and give it to every member,
         so that a member's run does not depend on the batch it is in (it equals a
         batch of one with the same seed); False: independent noise per member,
@@ -162,15 +135,11 @@ class BatchMujocoPlant(BrakePlant):
 
     def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
                  disc_mode: str = "bench", seed: int | None = 0, nthread: int | None = None,
-                 member_params: Sequence[BrakeParameters] | None = None, tanh: str | None = None,
+                 member_params: Sequence[BrakeParameters] | None = None,
                  common_noise: bool = False, on_diverge: str = "raise") -> None:
         super().__init__(params, batch_size, control_period_s, seed)
         if disc_mode not in DISC_MODES:
             raise ValueError(f"disc_mode: must be one of {', '.join(DISC_MODES)}, got {disc_mode!r}")
-        if tanh is None:
-            tanh = "libm" if int(batch_size) <= SCALAR_MAX else "numpy"
-        if tanh not in TANH_MODES:
-            raise ValueError(f"tanh: must be one of {', '.join(TANH_MODES)}, got {tanh!r}")
         if on_diverge not in DIVERGE_MODES:
             raise ValueError(f"on_diverge: must be one of {', '.join(DIVERGE_MODES)}, got {on_diverge!r}")
         b = self.batch_size
@@ -184,9 +153,6 @@ class BatchMujocoPlant(BrakePlant):
                 raise ValueError(f"member_params[{i}]: must share {', '.join(bad)} with params")
         self.member_params = tuple(members)
         self.disc_mode = disc_mode
-        self._tanh = np.tanh if tanh == "numpy" else _libm_tanh
-        self.tanh_mode = tanh
-        self._scalar = tanh == "libm" and b <= SCALAR_MAX
         self.on_diverge = on_diverge
         if common_noise:
             # A batch of one's noise, broadcast: every member sees the same sample per step.
@@ -232,9 +198,6 @@ class BatchMujocoPlant(BrakePlant):
         self._slip = np.array([m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id])
         self._fric_act = np.array([m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id])
         self._loss_act = int(m.actuator("screw_loss").id)
-        # As slices where consecutive: views instead of copies in the per-step indexing.
-        self._fric_idx, self._touch_idx = _as_index(self._fric_act), _as_index(self._touch)
-        self._slip_idx = _as_index(self._slip)
 
         # --- bound data -----------------------------------------------------------------
         bt = self.batch
@@ -274,6 +237,12 @@ class BatchMujocoPlant(BrakePlant):
         self._k1 = col(lambda p: p.caliper_k1_n_per_m)
         self._k3 = col(lambda p: p.caliper_k3_n_per_m3)
         self._key = m.keyframe("released").id
+        # The layouts of ewb_mj.native (PLANT_INDEX, PLANT_CONFIG per member).
+        self._index = np.array([*self._touch, *self._slip, *self._fric_act, self._screw, self._loss_act,
+                                self._motor_act, v["spindle_rotation"], 1, int(self._use_efficiency)],
+                               dtype=np.int64)
+        self._config = np.column_stack([self._lag[:, 0], self._v_reg[:, 0], self._w_reg, self._k_ax, self._d_ax,
+                                        self._ratio, self._loss_drive, self._loss_back])
 
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
         self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
@@ -322,80 +291,18 @@ class BatchMujocoPlant(BrakePlant):
         self._ctrl[:, self._disc_act] = np.broadcast_to(np.asarray(speed_rad_s, dtype=float), (self.batch_size,))
 
     def _advance(self, motor_voltage_v: np.ndarray) -> None:
-        if self._scalar:
-            self._advance_scalar(motor_voltage_v)
-        else:
-            self._advance_vector(motor_voltage_v)
+        self._ctrl[:, self._motor_act] = motor_voltage_v
+        alive = np.ones(self.batch_size, dtype=bool)
+        if self._alive is not None:
+            alive[:] = False
+            alive[self._alive] = True
+        for _ in range(self.substeps):
+            batch_friction_laws(self._ctrl, self._sensordata, self._ten_velocity, self._ten_length, self._qvel,
+                                self._bias, self._normal_filtered, self.pad_friction_n, self._index,
+                                self._config, self.friction_coefficient, alive)
+            self._step()
         self.pad_normal_n = self._sensordata[:, self._touch].copy()
         self._check_divergence()
-
-    def _advance_scalar(self, motor_voltage_v: np.ndarray) -> None:
-        """MujocoPlant's loop over simulations, on the batch's bound arrays (small batches)."""
-        ctrl, sens, tvel, tlen, qvel, bias = (self._ctrl, self._sensordata, self._ten_velocity, self._ten_length,
-                                              self._qvel, self._bias)
-        (ti, to), (si, so), (fi, fo) = self._touch.tolist(), self._slip.tolist(), self._fric_act.tolist()
-        screw, sdof, loss_act, motor = self._screw, self._v["spindle_rotation"], self._loss_act, self._motor_act
-        tanh, use_eff = math.tanh, self._use_efficiency
-        filt, friction = self._normal_filtered, self.pad_friction_n
-        members = [(b, float(self.friction_coefficient[b]), float(self._v_reg[b, 0]), float(self._lag[b, 0]),
-                    float(self._w_reg[b]), float(self._k_ax[b]), float(self._d_ax[b]), float(self._ratio[b]),
-                    float(self._loss_drive[b]), float(self._loss_back[b])) for b in range(self.batch_size)]
-        for b in range(self.batch_size):
-            ctrl[b, motor] = motor_voltage_v[b]
-        alive = None if self._alive is None else set(self._alive.tolist())
-        for _ in range(self.substeps):
-            for b, mu, v_reg, lag, w_reg, k_ax, d_ax, ratio, drive, back in members:
-                if alive is not None and b not in alive:
-                    continue
-                fb = filt[b]
-                fb[0] += lag * (sens[b, ti] - fb[0])
-                fb[1] += lag * (sens[b, to] - fb[1])
-                for k, (act, ten) in enumerate(((fi, si), (fo, so))):
-                    v_t = tvel[b, ten]
-                    th = tanh(-v_t / v_reg)
-                    c = mu * fb[k] * (1.0 - th * th) / v_reg
-                    bias[b, act, 2] = -c
-                    ctrl[b, act] = mu * fb[k] * th + c * v_t
-                    friction[b, k] = mu * fb[k] * th
-                if use_eff:
-                    f_ax = k_ax * tlen[b, screw] + d_ax * tvel[b, screw]
-                    omega = qvel[b, sdof]
-                    cl = drive if f_ax * omega > 0 else back
-                    ctrl[b, loss_act] = -cl * ratio * abs(f_ax) * tanh(omega / w_reg)
-            self._step()
-
-    def _advance_vector(self, motor_voltage_v: np.ndarray) -> None:
-        """The friction laws in numpy over the batch."""
-        ctrl, sens, tvel, tlen, qvel = self._ctrl, self._sensordata, self._ten_velocity, self._ten_length, self._qvel
-        bias = self._bias
-        fric_act, touch, slip = self._fric_idx, self._touch_idx, self._slip_idx
-        tanh = self._tanh
-        screw, sdof, loss_act = self._screw, self._v["spindle_rotation"], self._loss_act
-        v_reg, lag = self._v_reg, self._lag
-        mu = self.friction_coefficient[:, None]
-        filt = self._normal_filtered
-        ctrl[:, self._motor_act] = motor_voltage_v
-        friction = self.pad_friction_n
-        for _ in range(self.substeps):
-            # MujocoPlant's laws, element for element (same operations in the same order).
-            filt += lag * (sens[:, touch] - filt)
-            v_t = tvel[:, slip]
-            th = tanh(-v_t / v_reg)
-            muf = mu * filt
-            c = muf * (1.0 - th * th) / v_reg
-            np.multiply(muf, th, out=friction)
-            if isinstance(fric_act, slice):  # write through the views
-                np.negative(c, out=bias[:, fric_act, 2])
-                np.add(friction, c * v_t, out=ctrl[:, fric_act])
-            else:
-                bias[:, fric_act, 2] = -c
-                ctrl[:, fric_act] = friction + c * v_t
-            if self._use_efficiency:
-                f_ax = self._k_ax * tlen[:, screw] + self._d_ax * tvel[:, screw]
-                omega = qvel[:, sdof]
-                cl = np.where(f_ax * omega > 0, self._loss_drive, self._loss_back)
-                ctrl[:, loss_act] = -cl * self._ratio * np.abs(f_ax) * tanh(omega / self._w_reg)
-            self._step()
 
     def _step(self) -> None:
         """One physics step of the simulations still running."""

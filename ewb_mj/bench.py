@@ -17,8 +17,12 @@ processes load the machine):
   the cost of the controller, sensors and plant bookkeeping in the loop);
 * ``batched``: the cascaded controller on batches of simulations: simulated
   seconds (summed over the batch) per wall second, the same for the bare batched
-  physics (``mujoco.batch.Batch.step(nstep=...)``), the Python share on top of
-  it (``python_overhead_pct``) and the throughput over one simulation's;
+  physics (``mujoco.batch.Batch.step(nstep=...)``), the closed loop's time on top
+  of it (``python_overhead_pct``, from two separate timings), the time spent
+  outside the physics calls within the same closed-loop run over the time inside
+  them (``python_share_pct``: controller, sensors, friction laws, runner; immune
+  to the machine's speed drifting between two timings) and the throughput over
+  one simulation's;
 * ``reduced``: the closed loop on the reduced (linear) plant.
 
 ``run_benchmark(quick=True)`` runs a tiny version (CI checks the command, not
@@ -117,6 +121,45 @@ def closed_loop(p: BrakeParameters, controller, plant_factory: Callable, duratio
     return lambda: run_closed_loop(plant, controller, scenario, native=native)
 
 
+class _TimedBatch:
+    """A ``mujoco.batch.Batch`` whose ``step`` calls are timed (``seconds``: their total)."""
+
+    def __init__(self, batch) -> None:
+        self._batch = batch
+        self.seconds = 0.0
+
+    def step(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return self._batch.step(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def __getattr__(self, name: str):
+        return getattr(self._batch, name)
+
+
+def python_share(p: BrakeParameters, controller, batch: int, duration_s: float, nthread: int,
+                 repeats: int) -> float:
+    """Median over repeats of the time outside the batched plant's physics calls over the
+    time inside them, in one closed-loop run each, percent."""
+    from .batch_plant import BatchMujocoPlant
+    from .runner import run_closed_loop
+
+    scenario = _scenario(p, duration_s, batch)
+    plant = BatchMujocoPlant(p, batch, nthread=min(nthread, batch))
+    timed = _TimedBatch(plant.batch)
+    plant.batch = timed
+    shares = []
+    for _ in range(repeats):
+        timed.seconds = 0.0
+        t0 = time.perf_counter()
+        run_closed_loop(plant, controller, scenario)
+        wall = time.perf_counter() - t0
+        shares.append(100.0 * (wall - timed.seconds) / timed.seconds)
+    return statistics.median(shares)
+
+
 def bare_batch(p: BrakeParameters, batch: int, n_steps: int, nthread: int) -> Callable[[], None]:
     """``n_steps`` bare batched steps of ``batch`` clamped simulations, in C (a function to time)."""
     m, state = _clamped_state(p)
@@ -177,7 +220,7 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
         entry = {}
         kinds = {"compiled": (lambda s: MujocoPlant(p, s.batch_size), True),
                  "python": (lambda s: MujocoPlant(p, s.batch_size), False),
-                 "batch": (lambda s: BatchMujocoPlant(p, s.batch_size, nthread=1, tanh="libm"), True)}
+                 "batch": (lambda s: BatchMujocoPlant(p, s.batch_size, nthread=1), True)}
         runs = [closed_loop(p, ctrl, f, loop_s, native=native) for f, native in kinds.values()]
         for run in runs:
             run()  # compile (or load) the kernels, warm the caches
@@ -206,6 +249,7 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
             "python_overhead_pct": 100.0 * (wall / bare_wall - 1.0),
             "cpu_us_per_sim_step": cpu / (n_batch * b) * 1e6,
             "python_overhead_cpu_pct": 100.0 * (cpu / bare_cpu - 1.0),
+            "python_share_pct": python_share(p, ctrl, b, batch_s, nthread, repeats),
         }
     for entry in out["batched"].values():
         entry["throughput_over_single"] = entry["realtime_factor"] / single if single else float("nan")
@@ -237,11 +281,12 @@ def format_table(r: dict) -> str:
                          f"{e['wall_over_bare']:10.2f} {e['cpu_us_per_step']:12.1f}")
     lines += ["", f"batched (cascaded, {m['nthread']} threads): simulated s per wall s",
               f"  {'batch':>6s} {'closed loop':>12s} {'bare':>9s} {'us/sim-step':>12s} {'python %':>9s} "
-              f"{'vs 1 sim':>9s} {'cpu us/sim-step':>16s} {'cpu python %':>13s}"]
+              f"{'vs 1 sim':>9s} {'cpu us/sim-step':>16s} {'cpu python %':>13s} {'python share %':>15s}"]
     for size, e in r["batched"].items():
         lines.append(f"  {size:>6s} {e['realtime_factor']:12.3f} {e['bare_realtime_factor']:9.3f} "
                      f"{e['us_per_sim_step']:12.2f} {e['python_overhead_pct']:9.1f} {e['throughput_over_single']:9.2f} "
-                     f"{e['cpu_us_per_sim_step']:16.2f} {e['python_overhead_cpu_pct']:13.1f}")
+                     f"{e['cpu_us_per_sim_step']:16.2f} {e['python_overhead_cpu_pct']:13.1f} "
+                     f"{e['python_share_pct']:15.1f}")
     red = r["reduced"]
     lines += ["", f"reduced plant ({red['controller']}): {red['realtime_factor']:.3f}x real time, "
                   f"{red['us_per_step']:.1f} us per step"]

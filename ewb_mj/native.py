@@ -23,7 +23,8 @@ import numpy as np
 from llvmlite import binding as llvm
 from numba.core import types
 
-__all__ = ["MJ_STEP", "PLANT_INDEX", "PLANT_CONFIG", "advance_caliper", "sensor_readings", "SENSOR_CONFIG"]
+__all__ = ["MJ_STEP", "PLANT_INDEX", "PLANT_CONFIG", "advance_caliper", "friction_laws", "batch_friction_laws",
+           "sensor_readings", "SENSOR_CONFIG"]
 
 
 def _load_mj_step():
@@ -58,11 +59,42 @@ SENSOR_CONFIG = ("force_sensor_noise_std_n", "current_sensor_noise_std_a", "forc
                  "encoder_count_rad", "wheel_speed_threshold_rad_s")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
+def friction_laws(ctrl, sensordata, ten_velocity, ten_length, qvel, biasprm, normal_filtered_n, pad_friction_n,
+                  index, config, mu):  # pragma: no cover
+    """The pad friction law and the screw's efficiency loss of one simulation for its next
+    physics step, as actuator controls (the arrays are that simulation's; see
+    :func:`advance_caliper`)."""
+    lag, v_reg, w_reg = config[0], config[1], config[2]
+    k_ax, d_ax, ratio, loss_drive, loss_back = config[3], config[4], config[5], config[6], config[7]
+    # First-order lag of the normal force seen by the friction law (see MujocoPlant).
+    normal_filtered_n[0] += lag * (sensordata[index[0]] - normal_filtered_n[0])
+    normal_filtered_n[1] += lag * (sensordata[index[1]] - normal_filtered_n[1])
+    for k in range(2):
+        # Coulomb law F = mu N tanh(v_slip / v_reg), v_slip = -v_tendon, linearised in the
+        # step: its slope -c goes into the actuator's implicit bias and the control carries
+        # F + c v_tendon, so the force is F at v_tendon.
+        act = index[4 + k]
+        v_t = ten_velocity[index[2 + k]]
+        th = math.tanh(-v_t / v_reg)
+        c = mu * normal_filtered_n[k] * (1.0 - th * th) / v_reg
+        biasprm[act, 2] = -c
+        ctrl[act] = mu * normal_filtered_n[k] * th + c * v_t
+        pad_friction_n[k] = mu * normal_filtered_n[k] * th
+    if index[11]:
+        screw = index[6]
+        f_ax = k_ax * ten_length[screw] + d_ax * ten_velocity[screw]
+        omega = qvel[index[9]]
+        c = loss_drive if f_ax * omega > 0 else loss_back
+        ctrl[index[7]] = -c * ratio * abs(f_ax) * math.tanh(omega / w_reg)
+
+
+@numba.njit(cache=True, inline="always")
 def advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, qvel, biasprm,
                     normal_filtered_n, pad_friction_n, index, config, motor_voltage_v, mu):  # pragma: no cover
     """One control period of one caliper simulation: per physics step, the pad friction
-    law and the screw's efficiency loss as actuator controls, then ``mj_step``.
+    law and the screw's efficiency loss as actuator controls (:func:`friction_laws`),
+    then ``mj_step``.
 
     Parameters
     ----------
@@ -75,34 +107,25 @@ def advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_len
     motor_voltage_v : motor terminal voltage, V.
     mu : pad/disc friction coefficient.
     """
-    lag, v_reg, w_reg = config[0], config[1], config[2]
-    k_ax, d_ax, ratio, loss_drive, loss_back = config[3], config[4], config[5], config[6], config[7]
     ctrl[index[8]] = motor_voltage_v
     for _ in range(index[10]):
-        # First-order lag of the normal force seen by the friction law (see MujocoPlant).
-        normal_filtered_n[0] += lag * (sensordata[index[0]] - normal_filtered_n[0])
-        normal_filtered_n[1] += lag * (sensordata[index[1]] - normal_filtered_n[1])
-        for k in range(2):
-            # Coulomb law F = mu N tanh(v_slip / v_reg), v_slip = -v_tendon, linearised in the
-            # step: its slope -c goes into the actuator's implicit bias and the control carries
-            # F + c v_tendon, so the force is F at v_tendon.
-            act = index[4 + k]
-            v_t = ten_velocity[index[2 + k]]
-            th = math.tanh(-v_t / v_reg)
-            c = mu * normal_filtered_n[k] * (1.0 - th * th) / v_reg
-            biasprm[act, 2] = -c
-            ctrl[act] = mu * normal_filtered_n[k] * th + c * v_t
-            pad_friction_n[k] = mu * normal_filtered_n[k] * th
-        if index[11]:
-            screw = index[6]
-            f_ax = k_ax * ten_length[screw] + d_ax * ten_velocity[screw]
-            omega = qvel[index[9]]
-            c = loss_drive if f_ax * omega > 0 else loss_back
-            ctrl[index[7]] = -c * ratio * abs(f_ax) * math.tanh(omega / w_reg)
+        friction_laws(ctrl, sensordata, ten_velocity, ten_length, qvel, biasprm, normal_filtered_n, pad_friction_n,
+                      index, config, mu)
         MJ_STEP(model_ptr, data_ptr)
 
 
 @numba.njit(cache=True)
+def batch_friction_laws(ctrl, sensordata, ten_velocity, ten_length, qvel, biasprm, normal_filtered_n,
+                        pad_friction_n, index, config, mu, alive):  # pragma: no cover
+    """:func:`friction_laws` for every simulation of a ``mujoco.batch`` whose ``alive`` is set
+    (arrays with a leading batch axis; ``config``: one :data:`PLANT_CONFIG` row per member)."""
+    for b in range(ctrl.shape[0]):
+        if alive[b]:
+            friction_laws(ctrl[b], sensordata[b], ten_velocity[b], ten_length[b], qvel[b], biasprm[b],
+                          normal_filtered_n[b], pad_friction_n[b], index, config[b], mu[b])
+
+
+@numba.njit(cache=True, inline="always")
 def sensor_readings(clamp_force_n, motor_angle_rad, motor_current_a, disc_speed_rad_s, force_noise, current_noise,
                     noise_scale, config, out_force_n, out_angle_rad, out_current_a, out_direction):  # pragma: no cover
     """The wheel control unit's readings for a batch, written into the ``out_*`` arrays.

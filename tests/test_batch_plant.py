@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from controllers import make_controller
-from ewb_mj.batch_plant import BatchMujocoPlant, make_batch_plant
+from ewb_mj.batch_plant import BatchMujocoPlant
 from ewb_mj.mujoco_plant import MujocoPlant
 from ewb_mj.runner import run_closed_loop
 from ewb_mj.scenarios import build_scenario
@@ -36,36 +36,14 @@ def reference(params):
     return _run(MujocoPlant(params, s.batch_size), params, s)
 
 
-def test_libm_mode_is_bit_identical_to_mujoco_plant(params, reference):
+def test_batch_is_bit_identical_to_mujoco_plant_at_any_thread_count(params, reference):
     s = _scenario(params)
     for nthread in (1, 2):
-        plant = BatchMujocoPlant(params, s.batch_size, tanh="libm", nthread=nthread)
-        plant._scalar = False  # the vectorised libm path (3 simulations would take the scalar one)
+        plant = BatchMujocoPlant(params, s.batch_size, nthread=nthread)
         got = _run(plant, params, s)
         for name in COMPARED + ("true_state",):
             np.testing.assert_array_equal(got[name], reference[name], err_msg=f"{name}, nthread={nthread}")
     assert reference["clamp_force_n"][-1].min() > 5e3  # the brake did clamp
-
-
-def test_scalar_path_is_bit_identical(params, reference):
-    s = _scenario(params)
-    plant = make_batch_plant(params, s, nthread=1)  # 3 <= SCALAR_MAX: scalar libm path
-    assert plant.tanh_mode == "libm" and plant._scalar
-    got = _run(plant, params, s)
-    for name in COMPARED:
-        np.testing.assert_array_equal(got[name], reference[name], err_msg=name)
-
-
-def test_numpy_mode_matches_to_rounding_and_any_thread_count(params, reference):
-    s = _scenario(params)
-    runs = [_run(BatchMujocoPlant(params, s.batch_size, tanh="numpy", nthread=n), params, s) for n in (1, 2)]
-    for name in COMPARED:
-        np.testing.assert_array_equal(runs[0][name], runs[1][name], err_msg=name)
-    for name in ("clamp_force_n", "wedge_position_m", "motor_current_a"):
-        ref = reference[name]
-        err = np.max(np.abs(runs[0][name] - ref)) / np.max(np.abs(ref))
-        assert err < 1e-9, (name, err)
-    np.testing.assert_allclose(runs[0]["true_state"], reference["true_state"], rtol=1e-9, atol=1e-12)
 
 
 def test_member_params_run_their_own_model(params):
@@ -75,7 +53,7 @@ def test_member_params_run_their_own_model(params):
     depend on the batch's size; the plant's do not.
     """
     scaled = params.replace(caliper_stiffness_n_per_m=0.7 * params.caliper_stiffness_n_per_m)
-    plant = BatchMujocoPlant(params, 2, member_params=[params, scaled], tanh="libm", common_noise=True)
+    plant = BatchMujocoPlant(params, 2, member_params=[params, scaled], common_noise=True)
     ref = MujocoPlant(scaled, 1)
     for p in (plant, ref):
         p.set_disc_speed(36.0)

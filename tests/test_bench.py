@@ -27,6 +27,7 @@ def test_bench_quick_json(capsys):
         assert all(_positive(e[k]) for k in ("realtime_factor", "bare_realtime_factor", "us_per_sim_step",
                                              "throughput_over_single", "cpu_us_per_sim_step"))
         assert math.isfinite(e["python_overhead_pct"]) and math.isfinite(e["python_overhead_cpu_pct"])
+        assert _positive(e["python_share_pct"])
     assert _positive(r["reduced"]["realtime_factor"])
     assert "bare physics" in format_table(r)
 
