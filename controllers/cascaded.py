@@ -52,7 +52,7 @@ import numba
 import numpy as np
 from scipy.signal import cont2discrete, place_poles
 
-from ewb_mj.native_loop import NativeParts, measurement_arrays
+from ewb_mj.native_loop import NativeParts, measurement_arrays, run_steps
 from ewb_mj.params import BrakeParameters
 from ewb_mj.plant import Measurement
 from ewb_mj.reduced import reduced_model, static_operating_point
@@ -324,6 +324,12 @@ def cascaded_step(k, t_s, inner, demand_n, force_n, angle_rad, current_a, wheel_
     cascaded_after_force_loop(k, inner, current_a, voltage_v, current_demand_a)
 
 
+@numba.njit(cache=True)
+def cascaded_closed_loop(k0, n, inner, run):  # pragma: no cover
+    """:func:`ewb_mj.native_loop.run_steps` with the cascade (compiled once, cached)."""
+    return run_steps(k0, n, cascaded_step, inner, run)
+
+
 class SpeedObserver:
     """Luenberger observer of motor angle, speed and load torque from encoder and current.
 
@@ -547,7 +553,8 @@ class CascadedController(BrakeController):
 
     def native_parts(self) -> NativeParts:
         """The compiled cascade for :mod:`ewb_mj.native_loop`."""
-        return NativeParts(cascaded_step, self.inner_arrays(), self.trajectory_n, self.diagnosis_flag)
+        return NativeParts(cascaded_step, cascaded_closed_loop, self.inner_arrays(), self.trajectory_n,
+                           self.diagnosis_flag)
 
     @property
     def motor_speed_estimate_rad_s(self) -> np.ndarray:

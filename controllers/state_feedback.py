@@ -35,7 +35,7 @@ import numba
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from ewb_mj.native_loop import NativeParts, measurement_arrays
+from ewb_mj.native_loop import NativeParts, measurement_arrays, run_steps
 from ewb_mj.params import BrakeParameters
 from ewb_mj.plant import Measurement
 from ewb_mj.reduced import ReducedModel, reduced_model
@@ -400,6 +400,12 @@ def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a,
             current_demand_a[b] = np.nan
 
 
+@numba.njit(cache=True)
+def state_feedback_closed_loop(k0, n, arrays, run):  # pragma: no cover
+    """:func:`ewb_mj.native_loop.run_steps` with the state feedback (compiled once, cached)."""
+    return run_steps(k0, n, state_feedback_step, arrays, run)
+
+
 class StateFeedbackController(BrakeController):
     """PI state feedback with trajectory generator and model-based current limiter.
 
@@ -510,7 +516,8 @@ class StateFeedbackController(BrakeController):
 
     def native_parts(self) -> NativeParts:
         """The compiled base sample for :mod:`ewb_mj.native_loop`."""
-        return NativeParts(state_feedback_step, self.inner_arrays(), self.trajectory_n, self.diagnosis_flag)
+        return NativeParts(state_feedback_step, state_feedback_closed_loop, self.inner_arrays(), self.trajectory_n,
+                           self.diagnosis_flag)
 
     def start(self, measurement: Measurement) -> None:
         """Nothing to initialise from the first measurement (the filter starts at rest)."""

@@ -43,11 +43,14 @@ class NativeParts(NamedTuple):
         voltage_v, current_demand_a)``: base sample ``k`` at ``t_s`` for a batch (a numba
         function; arrays of shape (B,)); writes the motor voltage and the current demand
         (NaN where the controller has none). The controller's ``update`` calls the same function.
+    closed_loop : ``closed_loop(k0, n, arrays, run)``: :func:`run_steps` with ``step``
+        fixed, a cached numba function of the controller's module.
     arrays : the tuple of arrays it updates in place.
     trajectory_n, diagnosis_flag : the controller's logged arrays (updated in place).
     """
 
     step: Callable
+    closed_loop: Callable
     arrays: tuple
     trajectory_n: np.ndarray
     diagnosis_flag: np.ndarray
@@ -68,20 +71,22 @@ NATIVE_COLUMNS = ("clamp_force_n", "clamp_force_measured_n", "motor_angle_rad", 
 _DIVERGED = 1
 
 
-@numba.njit(cache=True)
-def _run_steps(k0, n, dt, controller_step, arrays, trajectory_n, diagnosis_flag, demand_n, mu_steps, disc_steps,
-               disc_actuator, plant_views, normal_filtered_n, pad_friction_n, pad_normal_n, index, config,
-               voltage_limit_v,
-               qpos, qvel, act, warning_number, warnings_seen, state_index, caliper, noise, sensor_config, reading,
-               record, row0, record_every, power_config):  # pragma: no cover
-    """Closed-loop steps ``k0 .. k0 + n - 1`` of one simulation.
+@numba.njit(inline="always")
+def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
+    """Closed-loop steps ``k0 .. k0 + n - 1`` of one simulation with the controller's base
+    sample ``controller_step`` (see :class:`NativeParts`).
 
-    ``demand_n``, ``mu_steps``, ``disc_steps``: the demand (N), the friction coefficient and
-    the bench drum's speed demand (rad/s; ``disc_actuator`` < 0: a free disc) at every
-    step of the run; ``reading``: (4, 1) the last measurement (force, angle, current,
-    direction), updated. Returns ``(steps done,
-    next row, status, last voltage)``; status 1: diverged in the last step done.
+    Each controller compiles its own copy, with its step function fixed, as its
+    ``closed_loop`` (so the compiled code can be cached on disk). ``run``: the tuple
+    :func:`run_native` builds. ``demand_n``, ``mu_steps``, ``disc_steps`` in it: the
+    demand (N), the friction coefficient and the bench drum's speed demand (rad/s;
+    ``disc_actuator`` < 0: a free disc) at every step of the run; ``reading``: (4, 1) the
+    last measurement (force, angle, current, direction), updated. Returns ``(steps
+    done, next row, status, last voltage)``; status 1: diverged in the last step done.
     """
+    (dt, trajectory_n, diagnosis_flag, demand_n, mu_steps, disc_steps, disc_actuator, plant_views, normal_filtered_n,
+     pad_friction_n, pad_normal_n, index, config, voltage_limit_v, qpos, qvel, act, warning_number, warnings_seen,
+     state_index, caliper, noise, sensor_config, reading, record, row0, record_every, power_config) = run
     model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, dqvel, biasprm = plant_views
     wedge_q, spindle_q, bridge_q = state_index[0], state_index[1], state_index[2]
     spindle_v, disc_v = state_index[4], state_index[5]
@@ -191,12 +196,12 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     while k < n_steps:
         # Python takes over at the plant's full divergence checks only.
         count = min(n_steps, (k // check_every + 1) * check_every) - k
-        done, row, status, u = _run_steps(
-            k, count, dt, parts.step, parts.arrays, parts.trajectory_n, parts.diagnosis_flag, demand, mu_steps,
-            disc_steps, disc_actuator, plant._views[0], plant._normal_filtered[0], plant.pad_friction_n[0],
-            plant.pad_normal_n[0], plant._index, plant._config, limit, d.qpos, d.qvel, d.act, d.warning.number,
-            plant._warnings_seen[0], state_index, caliper, plant.sensors.draw_noise(count), plant.sensors.config,
-            reading, record, row, record_every, power_config)
+        run = (dt, parts.trajectory_n, parts.diagnosis_flag, demand, mu_steps, disc_steps, disc_actuator,
+               plant._views[0], plant._normal_filtered[0], plant.pad_friction_n[0], plant.pad_normal_n[0],
+               plant._index, plant._config, limit, d.qpos, d.qvel, d.act, d.warning.number, plant._warnings_seen[0],
+               state_index, caliper, plant.sensors.draw_noise(count), plant.sensors.config, reading, record, row,
+               record_every, power_config)
+        done, row, status, u = parts.closed_loop(k, count, parts.arrays, run)
         controller.sample_index = k + done
         plant.friction_coefficient = np.array([mu_steps[k + done - 1]])
         plant._steps += done
