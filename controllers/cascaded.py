@@ -52,6 +52,7 @@ import numba
 import numpy as np
 from scipy.signal import cont2discrete, place_poles
 
+from ewb_mj.native import interp_scalar
 from ewb_mj.native_loop import NativeParts, measurement_arrays, run_steps
 from ewb_mj.params import BrakeParameters
 from ewb_mj.plant import Measurement
@@ -273,9 +274,9 @@ def cascaded_force_loop(t_s, inner, demand_n, wheel_direction):  # pragma: no co
         time_log[b] = tg_time[b]
         rate, accel = tg_rate[b], tg_accel[b]
         table = table_fwd if sigma >= 0 else table_bwd
-        phi_static = np.interp(traj, grid, table[0])
-        dphi_dforce = np.interp(traj, grid, table[1])
-        current_static = np.interp(traj, grid, table[2])
+        phi_static = interp_scalar(traj, grid, table[0])
+        dphi_dforce = interp_scalar(traj, grid, table[1])
+        current_static = interp_scalar(traj, grid, table[2])
         phi = sigma * state[0, b]
         # Filtered derivative of the measured force (D part).
         force_rate = wf * (force - fs[_DERIVATIVE, b])

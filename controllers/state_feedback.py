@@ -320,7 +320,7 @@ def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a,
     regulate = counts[0] % counts[1] == 0
     counts[0] += 1
     n = x_hat.shape[1]
-    x_pred = np.empty(n)
+    x_pred = arrays[14]
     for b in range(rows.shape[1]):
         w = wheel_direction[b]
         if w != 0:
@@ -489,6 +489,7 @@ class StateFeedbackController(BrakeController):
         #: ``(base samples done, decimation)``.
         self._counts = np.array([0, self.decimation], dtype=np.int64)
         self._no_current_loop = (np.zeros(b), np.zeros(b, dtype=bool), np.zeros(4))
+        self._scratch = np.zeros(self._x_hat.shape[1])
 
     @property
     def reference_n(self) -> np.ndarray:
@@ -508,7 +509,7 @@ class StateFeedbackController(BrakeController):
         """The arrays :func:`state_feedback_step` reads and updates in place."""
         return (self._rows, self._x_hat, self._counts, self._config, self.trajectory.arrays, self.trajectory_n,
                 self.diagnosis_flag, self.diagnosis_time_s, self._matrices, self._vectors, self._scalars,
-                *self._current_loop_arrays())
+                *self._current_loop_arrays(), self._scratch)
 
     def _current_loop_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(integral, saturated, gains)`` of a current loop after the regulator (none here: unused)."""

@@ -47,6 +47,7 @@ import math
 import numba
 import numpy as np
 
+from ewb_mj.native import interp_scalar
 from ewb_mj.params import BrakeParameters
 from ewb_mj.reduced import max_holdable_force_n, static_operating_point
 
@@ -98,7 +99,7 @@ def tg_update_member(tg, b, t_s, demand_n, direction_sign):  # pragma: no cover
         sign_now[b] = sign
     target = min(max(demand_n, 0.0), cfg[5])
     y, v = traj[b], rate[b]
-    travel = np.interp(y, grid, tg[13] if sign >= 0 else tg[14])
+    travel = interp_scalar(y, grid, tg[13] if sign >= 0 else tg[14])
     v_max = cfg[1] * cfg[3] / travel
     a_max = cfg[2] * cfg[4] / travel
     error = target - y

@@ -198,7 +198,7 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
     from .reduced_plant import ReducedPlant
 
     p = params or nominal_parameters()
-    repeats = repeats or (2 if quick else 3)
+    repeats = repeats or (2 if quick else 5)
     nthread = nthread or os.cpu_count() or 1
     dt = p.timestep_s
     loop_s = 0.005 if quick else 0.5

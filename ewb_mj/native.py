@@ -24,7 +24,7 @@ from llvmlite import binding as llvm
 from numba.core import types
 
 __all__ = ["MJ_STEP", "PLANT_INDEX", "PLANT_CONFIG", "advance_caliper", "friction_laws", "batch_friction_laws",
-           "sensor_readings", "SENSOR_CONFIG"]
+           "sensor_readings", "SENSOR_CONFIG", "interp_scalar"]
 
 
 def _load_mj_step():
@@ -123,6 +123,28 @@ def batch_friction_laws(ctrl, sensordata, ten_velocity, ten_length, qvel, biaspr
         if alive[b]:
             friction_laws(ctrl[b], sensordata[b], ten_velocity[b], ten_length[b], qvel[b], biasprm[b],
                           normal_filtered_n[b], pad_friction_n[b], index, config[b], mu[b])
+
+
+@numba.njit(cache=True, inline="always")
+def interp_scalar(x, xp, fp):  # pragma: no cover
+    """:func:`numpy.interp` of one value on increasing breakpoints, without allocating: the
+    same interval (binary search), the same formula and the same end values."""
+    n = xp.shape[0]
+    if x <= xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    lo, hi = 0, n - 1  # xp[lo] <= x < xp[hi]
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    if x == xp[lo]:
+        return fp[lo]
+    slope = (fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])
+    return slope * (x - xp[lo]) + fp[lo]
 
 
 @numba.njit(cache=True, inline="always")
