@@ -183,7 +183,7 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
     Parameters
     ----------
     quick : tiny durations (a smoke test; the numbers mean little).
-    repeats : timed repeats per figure (default 3, quick 2).
+    repeats : timed repeats per figure (default 5, quick 2).
     controllers : controllers of the closed-loop figures.
     batch_sizes : batch sizes of the batched figures.
     nthread : threads of the batched plant (default: CPU count).
