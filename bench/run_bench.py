@@ -23,12 +23,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def profile(controller: str, batch: int, duration_s: float) -> str:
-    """Text profile (pyinstrument) of one closed-loop step-scenario run on the batched plant."""
+    """Text profile (pyinstrument) of one closed-loop step-scenario run in the Python loop: on
+    :class:`~ewb_mj.mujoco_plant.MujocoPlant` for one simulation (``native=False``; the compiled
+    loop shows as one frame), on the batched plant for a batch."""
     import numpy as np
     from pyinstrument import Profiler
 
     from controllers import make_controller
     from ewb_mj.batch_plant import BatchMujocoPlant
+    from ewb_mj.mujoco_plant import MujocoPlant
     from ewb_mj.params import nominal_parameters
     from ewb_mj.runner import run_closed_loop
     from ewb_mj.scenarios import build_scenario
@@ -37,12 +40,12 @@ def profile(controller: str, batch: int, duration_s: float) -> str:
     scenario = build_scenario("step", p, duration_s=duration_s)
     if batch > 1:
         scenario = dataclasses.replace(scenario, batch_mu=tuple(float(v) for v in np.linspace(0.2, 0.8, batch)))
-    plant = BatchMujocoPlant(p, batch)
+    plant = BatchMujocoPlant(p, batch) if batch > 1 else MujocoPlant(p)
     ctrl = make_controller(controller, p)
-    run_closed_loop(plant, ctrl, scenario, duration_s=0.01)  # warm up
+    run_closed_loop(plant, ctrl, scenario, duration_s=0.01, native=False)  # warm up
     prof = Profiler(interval=0.0002)
     prof.start()
-    run_closed_loop(plant, ctrl, scenario)
+    run_closed_loop(plant, ctrl, scenario, native=False)
     prof.stop()
     return prof.output_text(unicode=False, color=False)
 
