@@ -20,12 +20,17 @@ _KERNEL_SOURCES = ("ewb_mj/native.py", "ewb_mj/native_loop.py", "controllers/cas
 
 
 def _kernel_cache_dir() -> Path:
-    root = Path(__file__).resolve().parents[1]
+    """``ewb_mj/__pycache__/numba-<hash>``, or ``~/.cache/ewb-mj/numba-<hash>`` where the
+    package's folder is not writable (a system-wide install)."""
+    package = Path(__file__).resolve().parent
     digest = hashlib.sha256()
     for name in _KERNEL_SOURCES:
-        path = root / name
+        path = package.parent / name
         digest.update(path.read_bytes() if path.is_file() else name.encode())
-    return Path(__file__).resolve().parent / "__pycache__" / f"numba-{digest.hexdigest()[:16]}"
+    folder = f"numba-{digest.hexdigest()[:16]}"
+    if os.access(package, os.W_OK):
+        return package / "__pycache__" / folder
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "ewb-mj" / folder
 
 
 if "NUMBA_CACHE_DIR" not in os.environ:
