@@ -91,3 +91,30 @@ def test_runs_it_cannot_take_go_to_the_python_loop(params):
     stuck = build_scenario("stuck-sensor", params)
     out, _, _ = _run(params, stuck, "cascaded", True)
     assert np.isfinite(out["diagnosis_time_s"][0])
+
+
+def test_interp_scalar_is_numpy_interp():
+    from ewb_mj.native import interp_scalar
+
+    rng = np.random.default_rng(7)
+    for xp in (np.linspace(0.0, 9e4, 91), np.sort(rng.uniform(0.0, 10.0, 40))):
+        fp = rng.standard_normal(xp.size)
+        xs = np.concatenate([rng.uniform(xp[0] - 1.0, xp[-1] + 1.0, 5000), xp])  # inside, outside, on the nodes
+        np.testing.assert_array_equal([interp_scalar(x, xp, fp) for x in xs], np.interp(xs, xp, fp))
+
+
+def test_block_noise_is_the_sequential_stream(params):
+    from ewb_mj.plant import ForceSensor
+
+    block = ForceSensor(params, 3, seed=11).draw_noise(50)
+    one = ForceSensor(params, 3, seed=11)
+    sequential = np.array([one.draw_noise(1)[0] for _ in range(50)])
+    np.testing.assert_array_equal(block, sequential)
+
+
+def test_profile_sample_is_the_profile_at_each_time(params):
+    for name in ("steps-1-5-1kN", "ramp-15kN", "reversal", "fade", "stuck-sensor"):
+        s = build_scenario(name, params)
+        times = np.arange(int(round(s.duration_s / 1e-4)) + 10) * 1e-4
+        for profile in (s.demand_n, s.mu, s.disc_speed_rad_s):
+            np.testing.assert_array_equal(profile.sample(times), [profile(float(t)) for t in times])
