@@ -348,8 +348,7 @@ class SpeedObserver:
         poles = np.exp(-bandwidth_rad_s * period_s * np.array([1.0, 1.15, 1.3]))
         gain = place_poles(ad.T, (c @ ad).T, poles).gain_matrix.T  # (3, 1)
         # Column layout (3, B): one column per simulation.
-        self._ad, self._bd, self._gain = ad.copy(), bd.copy(), gain.copy()
-        self._bd_vector, self._gain_vector = bd[:, 0].copy(), gain[:, 0].copy()
+        self._ad, self._bd, self._gain = ad.copy(), bd[:, 0].copy(), gain[:, 0].copy()
         self.state = np.zeros((3, 0))
         self._predicted = self.state
 
@@ -363,14 +362,10 @@ class SpeedObserver:
         self.state[0] = angle_rad
         self._predicted[:] = self.state
 
-    def update(self, angle_rad: np.ndarray, current_a: np.ndarray) -> None:
-        """Correct with the encoder angle of this sample, then predict the next with the current."""
-        observer_update(*self.arrays, np.asarray(angle_rad, dtype=float), np.asarray(current_a, dtype=float))
-
     @property
     def arrays(self) -> tuple[np.ndarray, ...]:
         """``(state, predicted, Ad, Bd, gain)`` for :func:`observer_update` (updated in place)."""
-        return self.state, self._predicted, self._ad, self._bd_vector, self._gain_vector
+        return self.state, self._predicted, self._ad, self._bd, self._gain
 
     @property
     def speed_rad_s(self) -> np.ndarray:
@@ -410,14 +405,6 @@ class CurrentLoop:
     def reset(self, batch_size: int) -> None:
         self.integral_v = np.zeros(batch_size)
         self.saturated = np.zeros(batch_size, dtype=bool)
-
-
-    def update(self, current_demand_a: np.ndarray, current_a: np.ndarray, speed_rad_s: np.ndarray) -> np.ndarray:
-        """One sample: return the motor voltage, V (clipped to +-U_bat)."""
-        voltage = np.empty(len(self.integral_v))
-        current_loop_update(self.integral_v, self.saturated, self.gains, np.asarray(current_demand_a, dtype=float),
-                            np.asarray(current_a, dtype=float), np.asarray(speed_rad_s, dtype=float), voltage)
-        return voltage
 
 
 class CascadedController(BrakeController):

@@ -59,7 +59,7 @@ class HybridController(StateFeedbackController):
     @property
     def current_demand_a(self) -> np.ndarray:
         """Current demand of the state feedback, A (after limiting)."""
-        return self._rows[5]
+        return self.command
 
     def _current_loop_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cl = self.current_loop

@@ -455,9 +455,8 @@ class StateFeedbackController(BrakeController):
             1: design_state_feedback(params, direction="forward", sample_time_s=ts, **opts),
             -1: design_state_feedback(params, direction="backward", sample_time_s=ts, **opts),
         }
-        self._fast = {sign: self._precompute(d) for sign, d in self.designs.items()}
-        # Both directions' matrices stacked for the kernel: index 0 forward, 1 backward.
-        gs = (self._fast[1], self._fast[-1])
+        # Both directions' folded matrices stacked for the kernel: index 0 forward, 1 backward.
+        gs = (self._precompute(self.designs[1]), self._precompute(self.designs[-1]))
         self._matrices = np.array([[g["Ad"], g["P"], np.pad(g["L"], ((0, 0), (0, g["P"].shape[1] - g["L"].shape[1])))]
                                    for g in gs])
         self._vectors = np.array([[g["Bd"], g["Bp"], g["c"], g["K"], g["C0"], g["ed"]] for g in gs])
@@ -490,6 +489,11 @@ class StateFeedbackController(BrakeController):
         self._counts = np.array([0, self.decimation], dtype=np.int64)
         self._no_current_loop = (np.zeros(b), np.zeros(b, dtype=bool), np.zeros(4))
         self._scratch = np.zeros(self._x_hat.shape[1])
+
+    @property
+    def command(self) -> np.ndarray:
+        """The regulator's last command (after the limiter): voltage, V, or (hybrid) current demand, A."""
+        return self._rows[_U]
 
     @property
     def reference_n(self) -> np.ndarray:

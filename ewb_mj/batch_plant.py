@@ -33,7 +33,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from .mujoco_plant import DISC_MODES, SimulationDiverged, compile_model
-from .native import batch_friction_laws
+from .native import batch_friction_laws, plant_config, plant_index
 from .params import BrakeParameters
 from .plant import BrakePlant, ForceSensor, Measurement
 
@@ -195,9 +195,7 @@ class BatchMujocoPlant(BrakePlant):
         self._q, self._v = q, v
         self._touch = np.array([m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0]])
         self._screw = int(m.tendon("screw").id)
-        self._slip = np.array([m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id])
         self._fric_act = np.array([m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id])
-        self._loss_act = int(m.actuator("screw_loss").id)
 
         # --- bound data -----------------------------------------------------------------
         bt = self.batch
@@ -221,28 +219,15 @@ class BatchMujocoPlant(BrakePlant):
         def col(fn) -> np.ndarray:
             return np.array([fn(mp) for mp in members], dtype=float)
 
-        ts = m.opt.timestep
-        self._v_reg = col(lambda p: p.pad_slip_regularisation_m_s)[:, None]
-        self._w_reg = col(lambda p: p.screw_friction_regularisation_rad_s)
-        self._lag = col(lambda p: min(1.0, ts / p.pad_friction_lag_s))[:, None]
-        self._ratio = col(lambda p: p.screw_ratio_m_per_rad)
-        self._loss_drive = col(lambda p: 1.0 / p.screw_efficiency_driving - 1.0)
-        self._loss_back = col(lambda p: 1.0 - p.screw_efficiency_backdriving)
-        self._use_efficiency = params.screw_model == "efficiency"
-        self._k_ax = np.array([compiled[j].tendon_stiffness[self._screw] for j in member_model])
-        self._d_ax = np.array([compiled[j].tendon_damping[self._screw] for j in member_model])
+        # The friction laws' constants, one ewb_mj.native.PLANT_CONFIG row per member.
+        self._config = np.array([plant_config(compiled[j], mp) for mp, j in zip(members, member_model, strict=True)])
+        self._index = plant_index(m, params, 1)
         self._tan_alpha = col(lambda p: math.tan(p.wedge_angle_rad))
         self._r_eff = col(lambda p: p.effective_radius_m)
         self._k_lin = col(lambda p: p.caliper_stiffness_n_per_m)
         self._k1 = col(lambda p: p.caliper_k1_n_per_m)
         self._k3 = col(lambda p: p.caliper_k3_n_per_m3)
         self._key = m.keyframe("released").id
-        # The layouts of ewb_mj.native (PLANT_INDEX, PLANT_CONFIG per member).
-        self._index = np.array([*self._touch, *self._slip, *self._fric_act, self._screw, self._loss_act,
-                                self._motor_act, v["spindle_rotation"], 1, int(self._use_efficiency)],
-                               dtype=np.int64)
-        self._config = np.column_stack([self._lag[:, 0], self._v_reg[:, 0], self._w_reg, self._k_ax, self._d_ax,
-                                        self._ratio, self._loss_drive, self._loss_back])
 
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
         self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
@@ -292,10 +277,7 @@ class BatchMujocoPlant(BrakePlant):
 
     def _advance(self, motor_voltage_v: np.ndarray) -> None:
         self._ctrl[:, self._motor_act] = motor_voltage_v
-        alive = np.ones(self.batch_size, dtype=bool)
-        if self._alive is not None:
-            alive[:] = False
-            alive[self._alive] = True
+        alive = ~self.diverged  # frozen members are neither stepped nor given friction
         for _ in range(self.substeps):
             batch_friction_laws(self._ctrl, self._sensordata, self._ten_velocity, self._ten_length, self._qvel,
                                 self._bias, self._normal_filtered, self.pad_friction_n, self._index,
@@ -413,7 +395,8 @@ class BatchMujocoPlant(BrakePlant):
     @property
     def spindle_force_n(self) -> np.ndarray:
         """Axial screw force F_ax, N (positive pushes the nut along the spindle axis)."""
-        return self._k_ax * self._ten_length[:, self._screw] + self._d_ax * self._ten_velocity[:, self._screw]
+        k_ax, d_ax = self._config[:, 3], self._config[:, 4]
+        return k_ax * self._ten_length[:, self._screw] + d_ax * self._ten_velocity[:, self._screw]
 
     @property
     def motor_torque_nm(self) -> np.ndarray:

@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 
 from .builder import caliper_mjcf
-from .native import advance_caliper
+from .native import advance_caliper, plant_config, plant_index
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement
 
@@ -168,29 +168,14 @@ class MujocoPlant(BrakePlant):
         self._v = {n: m.joint(n).dofadr[0] for n in ("wedge_x", "spindle_rotation", "disc_rotation")}
         self._touch = (m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0])
         self._screw = m.tendon("screw").id
-        self._slip = (m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id)
         self._fric_act = (m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id)
-        self._loss_act = m.actuator("screw_loss").id
-        self._ratio = params.screw_ratio_m_per_rad
-        self._loss_drive = 1.0 / params.screw_efficiency_driving - 1.0
-        self._loss_back = 1.0 - params.screw_efficiency_backdriving
-        self._use_efficiency = params.screw_model == "efficiency"
         self.pad_friction_n = np.zeros((self.batch_size, 2))
         self.pad_normal_n = np.zeros((self.batch_size, 2))
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
         self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
         self._bridge_q = self._q["caliper_bridge"]
-        # First-order lag of the normal force seen by the friction law: it keeps the
-        # explicit friction from feeding the stiff contacts' kHz modes (the wedge
-        # lifting off the backward flank went unstable without it); unit DC gain,
-        # so mu F_N holds exactly in steady state.
-        lag = min(1.0, m.opt.timestep / params.pad_friction_lag_s)
-        self._index = np.array([*self._touch, *self._slip, *self._fric_act, self._screw, self._loss_act,
-                                self._motor_act, self._v["spindle_rotation"], self.substeps,
-                                int(self._use_efficiency)], dtype=np.int64)
-        self._config = np.array([lag, params.pad_slip_regularisation_m_s, params.screw_friction_regularisation_rad_s,
-                                 m.tendon_stiffness[self._screw], m.tendon_damping[self._screw], self._ratio,
-                                 self._loss_drive, self._loss_back])
+        self._index = plant_index(m, params, self.substeps)
+        self._config = plant_config(m, params)
         # Views of each simulation's arrays for the compiled step (they stay valid: MuJoCo
         # never reallocates them).
         self._views = [(mb._address, d._address, d.ctrl, d.sensordata, d.ten_velocity, d.ten_length, d.qvel,

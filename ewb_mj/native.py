@@ -23,8 +23,8 @@ import numpy as np
 from llvmlite import binding as llvm
 from numba.core import types
 
-__all__ = ["MJ_STEP", "PLANT_INDEX", "PLANT_CONFIG", "advance_caliper", "friction_laws", "batch_friction_laws",
-           "sensor_readings", "SENSOR_CONFIG", "interp_scalar"]
+__all__ = ["MJ_STEP", "PLANT_INDEX", "PLANT_CONFIG", "plant_index", "plant_config", "advance_caliper",
+           "friction_laws", "batch_friction_laws", "sensor_readings", "SENSOR_CONFIG", "interp_scalar"]
 
 
 def _load_mj_step():
@@ -54,6 +54,36 @@ PLANT_INDEX = ("touch_inner", "touch_outer", "slip_inner", "slip_outer", "fricti
 PLANT_CONFIG = ("lag", "pad_slip_regularisation_m_s", "screw_friction_regularisation_rad_s",
                 "axial_stiffness_n_per_m", "axial_damping_n_s_per_m", "screw_ratio_m_per_rad",
                 "loss_driving", "loss_backdriving")
+
+
+def plant_index(model: mujoco.MjModel, params, substeps: int) -> np.ndarray:
+    """The :data:`PLANT_INDEX` array of a compiled caliper model (addresses of its sensors,
+    tendons, actuators and the spindle's dof), ``substeps`` physics steps per control period."""
+    m = model
+    return np.array([m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0],
+                     m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id,
+                     m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id,
+                     m.tendon("screw").id, m.actuator("screw_loss").id, m.actuator("motor").id,
+                     m.joint("spindle_rotation").dofadr[0], substeps, int(params.screw_model == "efficiency")],
+                    dtype=np.int64)
+
+
+def plant_config(model: mujoco.MjModel, params) -> np.ndarray:
+    """The :data:`PLANT_CONFIG` row of one simulation: its parameter set and compiled model.
+
+    The normal force seen by the friction law passes a first-order lag (``lag`` per
+    physics step): it keeps the explicit friction from feeding the stiff contacts' kHz
+    modes (the wedge lifting off the backward flank went unstable without it); unit DC
+    gain, so mu F_N holds exactly in steady state. The screw's axial stiffness and
+    damping are the compiled screw tendon's.
+    """
+    p, screw = params, model.tendon("screw").id
+    return np.array([min(1.0, model.opt.timestep / p.pad_friction_lag_s), p.pad_slip_regularisation_m_s,
+                     p.screw_friction_regularisation_rad_s, model.tendon_stiffness[screw],
+                     model.tendon_damping[screw], p.screw_ratio_m_per_rad, 1.0 / p.screw_efficiency_driving - 1.0,
+                     1.0 - p.screw_efficiency_backdriving])
+
+
 #: Layout of the float array ``config`` of :func:`sensor_readings`.
 SENSOR_CONFIG = ("force_sensor_noise_std_n", "current_sensor_noise_std_a", "force_lsb_n", "force_sensor_range_n",
                  "encoder_count_rad", "wheel_speed_threshold_rad_s")
