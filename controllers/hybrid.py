@@ -6,9 +6,10 @@ The state feedback is designed on the reduced model whose input is the current
 demand (the closed current loop ``i' = w_c (i_ref - i)`` replaces the winding
 equation), at
 ``sample_time_s`` (1 ms by default); its output is a current demand, limited
-simply by clipping it (the cascade's way), and the PI current loop of
-:class:`controllers.cascaded.CurrentLoop` turns it into the motor voltage every
-base period.
+simply by clipping it (the cascade's way), and the cascade's PI current loop
+(:class:`controllers.cascaded.CurrentLoop`, :func:`controllers.cascaded.current_loop_update`,
+called from :func:`controllers.state_feedback.state_feedback_step`) turns it into
+the motor voltage every base period.
 """
 
 from __future__ import annotations
