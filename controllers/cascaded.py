@@ -455,6 +455,8 @@ class CascadedController(BrakeController):
             o.force_deadband_n, o.force_deadband_relative, o.force_bandwidth_rad_s,
             o.force_bandwidth_rad_s * o.force_derivative_time_s, o.force_integral_zero_rad_s,
             o.release_guard_gain_per_s, o.max_motor_speed_rad_s, self._j_over_k])
+        self._rate_gains = np.array([self.rate_kp_a_s_per_rad, self.rate_ki_a_per_rad * o.rate_period_s,
+                                     o.load_compensation, p.motor_torque_constant_nm_per_a, o.current_limit_a])
         self.reset(1)
 
     def _ratio(self, period_s: float, name: str) -> int:
@@ -486,9 +488,6 @@ class CascadedController(BrakeController):
         #: The force loop's states (rows :data:`FORCE_ROWS`), shape (4, B).
         self._force_state = np.zeros((len(FORCE_ROWS), b))
         self._force_state[_SIGN] = 1.0
-        p, o = self.params, self.options
-        self._rate_gains = np.array([self.rate_kp_a_s_per_rad, self.rate_ki_a_per_rad * o.rate_period_s,
-                                     o.load_compensation, p.motor_torque_constant_nm_per_a, o.current_limit_a])
 
     @property
     def direction_sign(self) -> np.ndarray:
