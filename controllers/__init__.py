@@ -15,6 +15,7 @@ _REGISTRY: dict[str, str] = {
     "state-feedback": "controllers.state_feedback:make_state_feedback",
     "state-feedback-no-pi": "controllers.state_feedback:make_state_feedback_no_pi",
     "hybrid": "controllers.hybrid:make_hybrid",
+    "open-loop": "controllers.open_loop:make_open_loop",
 }
 
 CONTROLLER_NAMES: tuple[str, ...] = tuple(_REGISTRY)

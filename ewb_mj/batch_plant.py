@@ -4,11 +4,10 @@
 Python loop over simulations replaced by one compiled kernel over the batch
 (:func:`ewb_mj.native.batch_friction_laws`): per physics step it reads the
 bound ``sensordata``, ``ten_velocity``, ``ten_length`` and ``qvel`` of every
-simulation, computes the pads' semi-implicit Coulomb friction (control and
-per-simulation implicit slope in ``actuator_biasprm[:, act, 2]``, an expanded
-model field) and the roller screw's efficiency loss with MujocoPlant's own
-function (:func:`ewb_mj.native.friction_laws`), writes the bound ``ctrl`` and
-calls ``Batch.step`` once, on ``nthread`` threads. A batch reproduces
+simulation, computes the pads' and the roller screw's dry-friction bounds
+(per-simulation ``tendon_frictionloss`` and ``dof_frictionloss``, expanded model
+fields, and the screw's centring torque in ``ctrl``) with MujocoPlant's own
+function (:func:`ewb_mj.native.friction_laws`) and calls ``Batch.step`` once, on ``nthread`` threads. A batch reproduces
 MujocoPlant bit for bit.
 
 Results never depend on ``nthread`` (``mujoco.batch`` is bit-identical to a loop
@@ -33,7 +32,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from .mujoco_plant import DISC_MODES, SimulationDiverged, compile_model
-from .native import batch_friction_laws, plant_config, plant_index
+from .native import batch_friction_laws, pad_friction_forces_n, plant_config, plant_index
 from .params import BrakeParameters
 from .plant import BrakePlant, ForceSensor, Measurement
 
@@ -184,24 +183,30 @@ class BatchMujocoPlant(BrakePlant):
             for i, j in enumerate(member_model):
                 src = getattr(compiled[j].opt, name[4:]) if name.startswith("opt.") else getattr(compiled[j], name)
                 values[i] = src
-        self._bias = self.batch.expand("actuator_biasprm")
+        self._tendon_frictionloss = self.batch.expand("tendon_frictionloss")
+        self._dof_frictionloss = self.batch.expand("dof_frictionloss")
 
         # --- indices --------------------------------------------------------------------
         self._disc_act = m.actuator("disc_speed").id
         self._motor_act = m.actuator("motor").id
         self._disc_dof = int(m.joint("disc_rotation").dofadr[0])
+        self._disc_q = int(m.joint("disc_rotation").qposadr[0])
+        self.has_standstill_friction = True
         q = {n: int(m.joint(n).qposadr[0]) for n in ("wedge_x", "wedge_y", "spindle_rotation", "caliper_bridge")}
         v = {n: int(m.joint(n).dofadr[0]) for n in ("wedge_x", "spindle_rotation")}
         self._q, self._v = q, v
         self._touch = np.array([m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0]])
         self._screw = int(m.tendon("screw").id)
-        self._fric_act = np.array([m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id])
+        self._slip_tendons = np.array([m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id])
+        self._spindle_dof = int(m.joint("spindle_rotation").dofadr[0])
 
         # --- bound data -----------------------------------------------------------------
         bt = self.batch
         self._qpos, self._qvel = bt.bind("qpos"), bt.bind("qvel")
         self._act, self._ctrl = bt.bind("act"), bt.bind("ctrl")
         self._sensordata = bt.bind("sensordata")
+        self._qfrc_constraint = bt.bind("qfrc_constraint")
+        self._qfrc_applied = bt.bind("qfrc_applied")
         self._ten_length, self._ten_velocity = bt.bind("ten_length"), bt.bind("ten_velocity")
         self._state = bt.state
         self._warning = bt.warning
@@ -231,7 +236,6 @@ class BatchMujocoPlant(BrakePlant):
 
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
         self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
-        self.pad_friction_n = np.zeros((b, 2))
         self.pad_normal_n = np.zeros((b, 2))
         self.diverged = np.zeros(b, dtype=bool)
         self.diverged_time_s = np.full(b, np.nan)
@@ -250,10 +254,10 @@ class BatchMujocoPlant(BrakePlant):
             self._qpos[:, q["spindle_rotation"]] = x[:, 2]
             self._qvel[:, v["spindle_rotation"]] = x[:, 3]
             self._act[:, 0] = x[:, 4]
-        self._bias[:, self._fric_act, 2] = 0.0
+        self._tendon_frictionloss[:, self._slip_tendons] = 0.0
+        self._dof_frictionloss[:, self._spindle_dof] = 0.0
         bt.forward()
         self.time_s = 0.0
-        self.pad_friction_n = np.zeros((self.batch_size, 2))
         self.pad_normal_n = np.zeros((self.batch_size, 2))
         self._normal_filtered = np.zeros((self.batch_size, 2))
         self.last_voltage_v = np.zeros(self.batch_size)
@@ -275,12 +279,23 @@ class BatchMujocoPlant(BrakePlant):
         """Change only the bench drum's speed demand (the disc follows through its speed control)."""
         self._ctrl[:, self._disc_act] = np.broadcast_to(np.asarray(speed_rad_s, dtype=float), (self.batch_size,))
 
+    def set_load_torque(self, torque_nm: np.ndarray | float) -> None:
+        """A constant external torque on every disc, N m (as :meth:`MujocoPlant.set_load_torque`)."""
+        torque = np.broadcast_to(np.asarray(torque_nm, dtype=float), (self.batch_size,))
+        self._qfrc_applied[:, self._disc_dof] = torque
+        self.load_torque_nm = np.array(torque)
+
+    @property
+    def disc_angle_rad(self) -> np.ndarray:
+        """Disc rotation since the start, rad."""
+        return self._qpos[:, self._disc_q].copy()
+
     def _advance(self, motor_voltage_v: np.ndarray) -> None:
         self._ctrl[:, self._motor_act] = motor_voltage_v
         alive = ~self.diverged  # frozen members are neither stepped nor given friction
         for _ in range(self.substeps):
-            batch_friction_laws(self._ctrl, self._sensordata, self._ten_velocity, self._ten_length, self._qvel,
-                                self._bias, self._normal_filtered, self.pad_friction_n, self._index,
+            batch_friction_laws(self._ctrl, self._sensordata, self._ten_velocity, self._ten_length,
+                                self._tendon_frictionloss, self._dof_frictionloss, self._normal_filtered, self._index,
                                 self._config, self.friction_coefficient, alive)
             self._step()
         self.pad_normal_n = self._sensordata[:, self._touch].copy()
@@ -386,7 +401,15 @@ class BatchMujocoPlant(BrakePlant):
 
     @property
     def brake_torque_nm(self) -> np.ndarray:
-        return self.pad_friction_n.sum(axis=1) * self._r_eff
+        # As MujocoPlant: the pads' friction is the only constraint force with a moment
+        # about the disc's axis.
+        return -self._qfrc_constraint[:, self._disc_dof]
+
+    @property
+    def pad_friction_n(self) -> np.ndarray:
+        """Friction force of each pad (inner, outer), N, shape (B, 2), from each member's
+        solver rows at its present state (:meth:`get_data`)."""
+        return np.array([pad_friction_forces_n(self.get_model(i), self.get_data(i)) for i in range(self.batch_size)])
 
     @property
     def disc_speed_rad_s(self) -> np.ndarray:

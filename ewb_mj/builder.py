@@ -13,11 +13,13 @@ Modelling choices (numbers with a reason are commented in the MJCF itself):
   clamp compliance.
 * Pad/disc friction is *not* MuJoCo's contact friction: the soft friction cone
   couples the normal force to the slip velocity and chattered at road speed.
-  :class:`ewb_mj.mujoco_plant.MujocoPlant` applies a Coulomb law
-  ``mu F_N tanh(v_slip / v_reg)`` at each pad contact from that contact's own
-  normal force, with the reaction on the disc.
+  Each pad's slip tendon carries MuJoCo's dry friction (``frictionloss``), whose
+  bound :class:`ewb_mj.mujoco_plant.MujocoPlant` sets every step to ``mu N`` from
+  that pad's own normal force (``mu_s N`` while it sticks): exact Coulomb friction
+  with stick, solved implicitly by MuJoCo, with the reaction on the disc.
 * The roller screw is a fixed tendon ``screw = (L / 2 pi) theta_M - p_nut`` with
-  the axial stiffness and damping; its efficiency loss is applied in the loop.
+  the axial stiffness and damping; its efficiency is a load-dependent dry friction
+  band on the spindle (``frictionloss`` plus a centring torque), set in the loop.
 """
 
 from __future__ import annotations
@@ -50,6 +52,15 @@ MESH_NAMES = ("disc", "caliper", "ramp", "wedge", "pad_inner", "pad_outer", "spi
 # 40 kN for the 0.5 kg wedge, and is critically damped (2 sqrt(1e10) = 2e5).
 CONTACT_SOLREF = "-1e10 -2e5"
 CONTACT_SOLIMP = "0.9 0.9 0.001 0.5 2"
+# Dry friction (the pads' slip tendons, the spindle): MuJoCo's frictionloss rows,
+# solved implicitly with the contacts. A friction row has no position reference,
+# so only the damping counts: below the bound the row is a viscous law of slope
+# b / R (R = (1 - d) / d of the row's inverse effective mass), and with
+# b = 2e7 1/s, d = 0.99 a pad holding 8 kN on the 36 kg m^2 rig creeps at about
+# 1e-9 m/s (1e-7 rad in 2 s); the default soft rows (timeconst 0.02 s, d 0.9)
+# creep 1e6 times faster. Above the bound the row saturates: exact Coulomb.
+FRICTION_SOLREF = "-1e10 -2e7"
+FRICTION_SOLIMP = "0.99 0.99 0.001 0.5 2"
 
 
 def _n(x: float) -> str:
@@ -234,11 +245,12 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     w("      </body>")
     w("")
     w("      <!-- Motor rotor + roller-screw spindle, axis parallel to the forward flank;")
-    w("           J_M as armature, D_M as joint damping. -->")
+    w("           J_M as armature, D_M as joint damping, the screw's dry friction as frictionloss. -->")
     w(f'      <body name="spindle" pos="{_v(sc[0], sc[1], 0)}">')
     w(
         f'        <joint name="spindle_rotation" type="hinge" axis="{_v(ax[0], ax[1], 0)}"'
-        f' armature="{_n(p.motor_inertia_kg_m2)}" damping="{_n(p.motor_damping_nm_s_per_rad)}"/>'
+        f' armature="{_n(p.motor_inertia_kg_m2)}" damping="{_n(p.motor_damping_nm_s_per_rad)}"'
+        f' frictionloss="0" solreffriction="{FRICTION_SOLREF}" solimpfriction="{FRICTION_SOLIMP}"/>'
     )
     w('        <inertial pos="0 0 0" mass="0.2" diaginertia="1e-9 1e-9 1e-9"/>')
     if vis:
@@ -265,7 +277,7 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     w("  </worldbody>")
     w("")
     w("  <contact>")
-    w("    <!-- Frictionless, stiff: the pads' friction is applied in the loop. -->")
+    w("    <!-- Frictionless, stiff: the pads' friction is the slip tendons' dry friction. -->")
     for name, g1, g2 in (
         ("pad_inner_disc", "pad_inner_contact", "disc_collision"),
         ("pad_outer_disc", "pad_outer_contact", "disc_collision"),
@@ -296,12 +308,17 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     w('      <joint joint="nut_travel" coef="-1"/>')
     w("    </fixed>")
     w("    <!-- Slip coordinates of the pads along the disc's surface motion: their")
-    w("         velocity is (pad - disc surface) at each contact point, x at radius r_eff. -->")
-    w('    <fixed name="pad_inner_slip">')
+    w("         velocity is (pad - disc surface) at each contact point, x at radius r_eff.")
+    w("         Their frictionloss is each pad's Coulomb bound mu N, set every step by the")
+    w("         loop from the pad's own normal force (mu_s N while the pad sticks): MuJoCo's")
+    w("         solver holds any tangential force below it with no slip and saturates at it")
+    w("         while sliding, with its reaction on the disc. -->")
+    fric = f'frictionloss="0" solreffriction="{FRICTION_SOLREF}" solimpfriction="{FRICTION_SOLIMP}"'
+    w(f'    <fixed name="pad_inner_slip" {fric}>')
     w('      <joint joint="wedge_x" coef="1"/>')
     w(f'      <joint joint="disc_rotation" coef="{_n(-p.effective_radius_m)}"/>')
     w("    </fixed>")
-    w('    <fixed name="pad_outer_slip">')
+    w(f'    <fixed name="pad_outer_slip" {fric}>')
     w(f'      <joint joint="disc_rotation" coef="{_n(-p.effective_radius_m)}"/>')
     w("    </fixed>")
     w("  </tendon>")
@@ -313,15 +330,14 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
         f' motorconst="{_v(p.motor_torque_constant_nm_per_a, p.motor_torque_constant_nm_per_a)}"'
         f' inductance="{_v(p.motor_inductance_h, 0)}" ctrlrange="{_v(-p.supply_voltage_v, p.supply_voltage_v)}"/>'
     )
-    w("    <!-- Forces set every step by the loop (ewb_mj.mujoco_plant), in newtons and")
-    w("         newton-metres: the pads' Coulomb friction mu F_N tanh(v_slip / v_reg), acting")
-    w("         on the pad and, as its reaction, on the disc; the roller screw's efficiency loss. -->")
-    w("    <!-- The friction actuators are affine: force = ctrl + biasprm[2] v_slip_tendon. The loop")
-    w("         puts the Coulomb law's local slope into biasprm[2] so that the discrete")
-    w("         integrator treats it implicitly: no chatter near standstill. -->")
-    w('    <general name="pad_inner_friction" tendon="pad_inner_slip" gainprm="1" biastype="affine" biasprm="0 0 0"/>')
-    w('    <general name="pad_outer_friction" tendon="pad_outer_slip" gainprm="1" biastype="affine" biasprm="0 0 0"/>')
+    w("    <!-- Roller-screw efficiency: the spindle's frictionloss is the half-width of the")
+    w("         torque band [eta_b, 1 / eta_f] (L / 2 pi) F_ax in which the screw sticks; this")
+    w("         torque, set every step by the loop (ewb_mj.mujoco_plant), centres the band. -->")
     w('    <motor name="screw_loss" joint="spindle_rotation"/>')
+    w("    <!-- Forces along the pads' slip tendons, zero in the plant: the handle through which")
+    w("         the linearisation (ewb_mj.linearise) differentiates a change of the friction force. -->")
+    w('    <general name="pad_inner_friction" tendon="pad_inner_slip"/>')
+    w('    <general name="pad_outer_friction" tendon="pad_outer_slip"/>')
     w("    <!-- Roller bench: the drum's speed control holds the disc speed (rad/s). -->")
     kv = "1e5" if disc_mode == "bench" else "0"
     w(f'    <velocity name="disc_speed" joint="disc_rotation" kv="{kv}"/>')

@@ -8,12 +8,20 @@ forces is closed around it here, exactly as :class:`ewb_mj.mujoco_plant.MujocoPl
 runs it per step::
 
     filt[k]  = (1 - lam) filt[k-1] + lam n[k]          (lag of the normal force)
-    F_fric   = mu sign(v_slip) filt[k]                 (tanh saturated while sliding)
-    x[k+1]   = A x[k] + B_u u + B_f F_fric + B_l tau_loss(x[k])
-    n[k+1]   = C_n x[k] + D_n (u, F_fric, tau_loss)    (touch sensors seen next step)
+    F_fric   = mu sign(v_slip) filt[k]                 (the pads slide: the bound)
+    x[k+1]   = A x[k] + B_u u + B_f F_fric + B_l tau_band(x[k])
+    n[k+1]   = C_n x[k] + D_n (u, F_fric, tau_band)    (touch sensors seen next step)
 
 giving a discrete model of 21 states whose outputs are the paper's
 ``y = (F_N, theta_M, i_M)``. Its slow poles are compared with the reduced model.
+
+The roller screw sticks at a hold (its motor is at rest inside the torque band),
+and a linear model cannot represent stick: the spindle's dry friction is
+linearised on one of its sliding branches, ``screw_branch``: ``"driving"`` (the
+motor drives the load: load torque ``tau_L / eta_f``) or ``"backdriving"`` (the
+load drives the motor: ``eta_b tau_L``), which are the reduced model with
+``screw_efficiency = eta_f`` and ``1 / eta_b``; ``"stuck"`` keeps the stuck spindle
+(the FD step sees the friction constraint hold it).
 """
 
 from __future__ import annotations
@@ -55,9 +63,21 @@ def continuous_poles(a_discrete: np.ndarray, dt_s: float) -> np.ndarray:
     return s[np.argsort(np.abs(s))]
 
 
+SCREW_BRANCHES = ("driving", "backdriving", "stuck")
+
+
+def screw_branch_efficiency(p: BrakeParameters, branch: str) -> float:
+    """The reduced model's ``screw_efficiency`` of a sliding branch of the screw (1: ideal screw)."""
+    if branch not in SCREW_BRANCHES:
+        raise ValueError(f"screw_branch: must be one of {', '.join(SCREW_BRANCHES)}, got {branch!r}")
+    if p.screw_model != "efficiency" or branch == "stuck":
+        return 1.0
+    return p.screw_efficiency_driving if branch == "driving" else 1.0 / p.screw_efficiency_backdriving
+
+
 def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
                         eps: float = 1e-9, eps_velocity: float = 1e-6,
-                        settle_time_s: float | None = None) -> MultibodyLinearisation:
+                        settle_time_s: float | None = None, screw_branch: str = "driving") -> MultibodyLinearisation:
     """Settle the multibody model at a clamp force, then linearise one step.
 
     Parameters
@@ -76,8 +96,10 @@ def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_for
     settle_time_s : simulated time to bring the force up and settle (default:
         0.6 s, longer above 20 kN). It must stay well below the contacts' penetration
         (0.1 to 0.5 um): a 1e-6 step opens them and doubles the slow pole.
+    screw_branch : the screw friction's branch (see the module's docstring).
     """
     sign = direction_sign(direction)
+    efficiency = screw_branch_efficiency(p, screw_branch)
     if settle_time_s is None:
         # Large forces need long motor travel near the voltage limit: more time.
         settle_time_s = max(0.6, 0.6 * clamp_force_n / 20e3)
@@ -85,6 +107,10 @@ def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_for
     if not settled:
         raise RuntimeError(f"the multibody model did not settle at {clamp_force_n:g} N, mu = {mu:g}, {direction}")
     m, d = plant.model, plant.data[0]
+    spindle_dof = m.joint("spindle_rotation").dofadr[0]
+    if screw_branch != "stuck":
+        # The spindle slides: its dry friction is the state-dependent torque below.
+        m.dof_frictionloss[spindle_dof] = 0.0
     nx = 2 * m.nv + m.na
     nu, ns = m.nu, m.nsensordata
     A = np.zeros((nx, nx))
@@ -103,19 +129,23 @@ def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_for
     act = {n: m.actuator(n).id for n in ("motor", "pad_inner_friction", "pad_outer_friction", "screw_loss")}
     touch = [m.sensor(n).adr[0] for n in ("pad_inner_normal_force", "pad_outer_normal_force")]
     lam = min(1.0, m.opt.timestep / p.pad_friction_lag_s)
-    # Friction force per newton of filtered normal force (the tanh is saturated
-    # at the bench's slip speed, so its slope in slip is negligible).
-    v_slip = p.bench_disc_speed_rad_s * p.effective_radius_m
-    gain = mu * sign * math.tanh(v_slip / p.pad_slip_regularisation_m_s)
+    # Friction force per newton of filtered normal force: the pads slide at the
+    # bench's speed, so the friction is the bound mu N against the slip.
+    gain = mu * sign
     b_f = B[:, [act["pad_inner_friction"], act["pad_outer_friction"]]] * gain
     d_f = D[touch][:, [act["pad_inner_friction"], act["pad_outer_friction"]]] * gain
-    # Screw loss, linearised at standstill: -c L/(2 pi) |F_ax| omega / omega_reg.
+    # The screw's friction on its sliding branch: the spindle sees the load torque
+    # tau_L / efficiency instead of tau_L, i.e. (1 - 1 / efficiency) tau_L(x) more,
+    # with tau_L = (L / 2 pi) (K_ax len + D_ax vel) of the screw tendon.
     loss_row = np.zeros(nx)
-    if p.screw_model == "efficiency":
-        c = 0.5 * ((1.0 / p.screw_efficiency_driving - 1.0) + (1.0 - p.screw_efficiency_backdriving))
-        f_ax = float(plant.spindle_force_n[0])
-        spindle_dof = m.joint("spindle_rotation").dofadr[0]
-        loss_row[m.nv + spindle_dof] = -c * p.screw_ratio_m_per_rad * abs(f_ax) / p.screw_friction_regularisation_rad_s
+    if efficiency != 1.0:
+        screw = m.tendon("screw").id
+        moment = np.zeros(m.nv)  # the fixed tendon's coefficients on its joints' dofs
+        for w in range(m.tendon_adr[screw], m.tendon_adr[screw] + m.tendon_num[screw]):
+            moment[m.jnt_dofadr[m.wrap_objid[w]]] = m.wrap_prm[w]
+        scale = (1.0 - 1.0 / efficiency) * p.screw_ratio_m_per_rad
+        loss_row[: m.nv] = scale * m.tendon_stiffness[screw] * moment
+        loss_row[m.nv: 2 * m.nv] = scale * m.tendon_damping[screw] * moment
     b_l = B[:, act["screw_loss"]][:, None] @ loss_row[None, :]
     d_l = D[touch][:, act["screw_loss"]][:, None] @ loss_row[None, :]
 

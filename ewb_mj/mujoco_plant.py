@@ -1,23 +1,25 @@
-"""The multibody plant: the MJCF caliper stepped by MuJoCo, with the pad friction
-and the roller-screw efficiency applied in the loop.
+"""The multibody plant: the MJCF caliper stepped by MuJoCo, with the dry-friction
+bounds of the pads and the roller screw set in the loop.
 
 Per physics step, for every simulation of the batch:
 
 1. each pad's normal force ``N_i`` is read from its contact (``touch`` sensor of
-   the previous step);
-2. the Coulomb law ``F_i = mu N_i tanh(v_slip,i / v_reg)`` is the control of
-   the ``pad_*_friction`` actuator on the pad's slip tendon, so it acts on the pad
-   at its contact along the disc's surface motion and, as reaction, on the disc
-   (``N_i`` passes a first-order lag of ``pad_friction_lag_s``; see below);
-3. the roller screw's efficiency loss, a load-dependent Coulomb torque on the
-   spindle (``screw_loss`` actuator):
-   ``tau_loss = -c L/(2 pi) |F_ax| tanh(omega_M / omega_reg)`` with
-   ``c = 1/eta_f - 1`` when the motor drives the load and ``c = 1 - eta_b`` when
-   the load back-drives it (``screw_model="efficiency"``);
+   the previous step) and passes a first-order lag of ``pad_friction_lag_s``;
+2. the pad's Coulomb bound ``mu N_i`` (``mu_s N_i`` while the pad sticks, its slip
+   speed below ``pad_stick_speed_m_s``) is the ``frictionloss`` of its slip tendon:
+   MuJoCo's solver finds the friction force, any force up to the bound with no
+   slip (stick) and the bound against the slip while sliding, acting on the pad
+   along the disc's surface motion and, as reaction, on the disc;
+3. the roller screw's stick band (``screw_model="efficiency"``): the spindle's
+   ``frictionloss`` ``w |tau_L|`` and the centring torque ``c tau_L`` of the
+   ``screw_loss`` actuator, ``tau_L = (L / 2 pi) F_ax`` (:func:`ewb_mj.native.screw_band`),
+   so the motor drives the load with ``tau_L / eta_f``, is back-driven below
+   ``eta_b tau_L`` and holds with no creep in between;
 4. ``mj_step``.
 
-Because these forces are actuator controls, ``mjd_transitionFD`` can
-differentiate the step with respect to them (:mod:`ewb_mj.linearise`).
+At zero slip speed the friction is that of a real dry contact: a load below the
+bound produces no motion at all (measured creep about 1e-9 m/s, see
+:mod:`ewb_mj.builder`), and a load above it slips.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import mujoco
 import numpy as np
 
 from .builder import caliper_mjcf
-from .native import advance_caliper, plant_config, plant_index
+from .native import advance_caliper, pad_friction_forces_n, plant_config, plant_index
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement
 
@@ -117,7 +119,7 @@ def compile_model(p: BrakeParameters, disc_mode: str = "bench", model_path: str 
     except ValueError as exc:
         first = " ".join(str(exc).split())[:200] or "unknown error"
         raise ModelFileError(f"{path}: model does not compile ({first})") from None
-    for kind, name in (("joint", "wedge_x"), ("actuator", "motor"), ("actuator", "pad_inner_friction"),
+    for kind, name in (("joint", "wedge_x"), ("actuator", "motor"), ("tendon", "pad_inner_slip"),
                        ("sensor", "pad_inner_normal_force"), ("keyframe", "released")):
         try:
             getattr(model, kind)(name)
@@ -127,7 +129,7 @@ def compile_model(p: BrakeParameters, disc_mode: str = "bench", model_path: str 
 
 
 class MujocoPlant(BrakePlant):
-    """A batch of multibody caliper simulations.
+    """A batch of multibody caliper simulations (with static friction at standstill).
 
     Parameters
     ----------
@@ -146,6 +148,7 @@ class MujocoPlant(BrakePlant):
         super().__init__(params, batch_size, control_period_s, seed)
         if disc_mode not in DISC_MODES:
             raise ValueError(f"disc_mode: must be one of {', '.join(DISC_MODES)}, got {disc_mode!r}")
+        self.has_standstill_friction = True
         # One model per simulation: the friction actuators' implicit slope is set
         # per simulation and per step.
         self.models = [compile_model(params, disc_mode, model_path)]
@@ -168,8 +171,8 @@ class MujocoPlant(BrakePlant):
         self._v = {n: m.joint(n).dofadr[0] for n in ("wedge_x", "spindle_rotation", "disc_rotation")}
         self._touch = (m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0])
         self._screw = m.tendon("screw").id
-        self._fric_act = (m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id)
-        self.pad_friction_n = np.zeros((self.batch_size, 2))
+        self._slip_tendons = [m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id]
+        self._spindle_dof = m.joint("spindle_rotation").dofadr[0]
         self.pad_normal_n = np.zeros((self.batch_size, 2))
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
         self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
@@ -178,8 +181,8 @@ class MujocoPlant(BrakePlant):
         self._config = plant_config(m, params)
         # Views of each simulation's arrays for the compiled step (they stay valid: MuJoCo
         # never reallocates them).
-        self._views = [(mb._address, d._address, d.ctrl, d.sensordata, d.ten_velocity, d.ten_length, d.qvel,
-                        mb.actuator_biasprm) for mb, d in zip(self.models, self.data)]
+        self._views = [(mb._address, d._address, d.ctrl, d.sensordata, d.ten_velocity, d.ten_length,
+                        mb.tendon_frictionloss, mb.dof_frictionloss) for mb, d in zip(self.models, self.data)]
         self.reset()
 
     # --- interface --------------------------------------------------------------------
@@ -199,13 +202,14 @@ class MujocoPlant(BrakePlant):
                 d.qvel[self._v["spindle_rotation"]] = x[3]
                 d.act[0] = x[4]
         for mb, d in zip(self.models, self.data):
-            mb.actuator_biasprm[list(self._fric_act), 2] = 0.0
+            mb.tendon_frictionloss[self._slip_tendons] = 0.0
+            mb.dof_frictionloss[self._spindle_dof] = 0.0
             mujoco.mj_forward(mb, d)
         self.time_s = 0.0
         self._steps = 0
         self._warnings_seen = [int(np.sum(d.warning.number)) for d in self.data]
-        self.pad_friction_n[:] = 0.0
         self.pad_normal_n[:] = 0.0
+        self.load_torque_nm = np.zeros(self.batch_size)
         self._normal_filtered = np.zeros((self.batch_size, 2))
         self.last_voltage_v = np.zeros(self.batch_size)
         return self.measure()
@@ -223,12 +227,19 @@ class MujocoPlant(BrakePlant):
         for d, w in zip(self.data, speed):
             d.ctrl[self._disc_act] = w
 
+    def set_load_torque(self, torque_nm: np.ndarray | float) -> None:
+        """A constant external torque on the disc until changed, N m (positive turns it
+        forward: a car parked facing downhill)."""
+        torque = np.broadcast_to(np.asarray(torque_nm, dtype=float), (self.batch_size,))
+        for d, t in zip(self.data, torque):
+            d.qfrc_applied[self._disc_dof] = t
+        self.load_torque_nm = np.array(torque)
+
     def _advance(self, motor_voltage_v: np.ndarray) -> None:
         # The per-step work is compiled (ewb_mj.native.advance_caliper): the lagged
-        # normal forces, the Coulomb law with its slope in the actuator's implicit
-        # bias, the screw loss, mj_step.
+        # normal forces, the pads' and the screw's dry-friction bounds, mj_step.
         for b, views in enumerate(self._views):
-            advance_caliper(*views, self._normal_filtered[b], self.pad_friction_n[b], self._index, self._config,
+            advance_caliper(*views, self._normal_filtered[b], self._index, self._config,
                             float(motor_voltage_v[b]), float(self.friction_coefficient[b]))
             d = self.data[b]
             self.pad_normal_n[b] = (d.sensordata[self._touch[0]], d.sensordata[self._touch[1]])
@@ -307,14 +318,26 @@ class MujocoPlant(BrakePlant):
         return p.caliper_k1_n_per_m * defl + p.caliper_k3_n_per_m3 * defl**3
 
     @property
+    def pad_friction_n(self) -> np.ndarray:
+        """Friction force of each pad (inner, outer) along its slip tendon, N, shape (B, 2):
+        the solver's dry-friction forces of the last step (positive brakes a forward disc)."""
+        return np.array([pad_friction_forces_n(mb, d) for mb, d in zip(self.models, self.data)])
+
+    @property
     def brake_torque_nm(self) -> np.ndarray:
-        # Torque of the pads' friction on the disc (each acts at r_eff), positive
-        # when it brakes a forward-turning disc.
-        return self.pad_friction_n.sum(axis=1) * self.params.effective_radius_m
+        # Torque of the pads' friction on the disc, positive when it brakes a
+        # forward-turning disc: the only constraint force with a moment about the
+        # disc's axis (the pads' normal forces are parallel to it).
+        return np.array([-d.qfrc_constraint[self._disc_dof] for d in self.data])
 
     @property
     def disc_speed_rad_s(self) -> np.ndarray:
         return np.array([d.qvel[self._disc_dof] for d in self.data])
+
+    @property
+    def disc_angle_rad(self) -> np.ndarray:
+        """Disc rotation since the start, rad."""
+        return np.array([d.qpos[self._q["disc_rotation"]] for d in self.data])
 
     @property
     def spindle_force_n(self) -> np.ndarray:

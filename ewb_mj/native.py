@@ -1,7 +1,7 @@
 """Compiled (numba) kernels of the per-step work around MuJoCo, and ``mj_step`` callable from them.
 
-The multibody plant applies its pad friction and screw loss in the loop, once per
-physics step (:mod:`ewb_mj.mujoco_plant`), and the wheel control unit's sensors
+The multibody plant sets the dry-friction bounds of its pads and its roller screw
+in the loop, once per physics step (:mod:`ewb_mj.mujoco_plant`), and the wheel control unit's sensors
 are sampled once per control period (:class:`ewb_mj.plant.ForceSensor`). Done in
 Python, that work costs ten times the physics; these kernels are the one
 implementation of it, called by the Python plant and by the compiled closed loop
@@ -24,7 +24,8 @@ from llvmlite import binding as llvm
 from numba.core import types
 
 __all__ = ["MJ_STEP", "PLANT_INDEX", "PLANT_CONFIG", "plant_index", "plant_config", "advance_caliper",
-           "friction_laws", "batch_friction_laws", "sensor_readings", "SENSOR_CONFIG", "interp_scalar"]
+           "friction_laws", "batch_friction_laws", "sensor_readings", "SENSOR_CONFIG", "interp_scalar",
+           "screw_band", "pad_friction_forces_n"]
 
 
 def _load_mj_step():
@@ -47,41 +48,56 @@ def _load_mj_step():
 MJ_STEP = _load_mj_step()
 
 #: Layout of the integer array ``index`` of :func:`advance_caliper` (addresses in the model).
-PLANT_INDEX = ("touch_inner", "touch_outer", "slip_inner", "slip_outer", "friction_inner", "friction_outer",
-               "screw_tendon", "screw_loss_actuator", "motor_actuator", "spindle_dof", "substeps",
-               "use_efficiency")
+PLANT_INDEX = ("touch_inner", "touch_outer", "slip_inner", "slip_outer", "screw_tendon", "screw_band_actuator",
+               "motor_actuator", "spindle_dof", "disc_dof", "substeps", "use_efficiency")
 #: Layout of the float array ``config`` of :func:`advance_caliper`.
-PLANT_CONFIG = ("lag", "pad_slip_regularisation_m_s", "screw_friction_regularisation_rad_s",
-                "axial_stiffness_n_per_m", "axial_damping_n_s_per_m", "screw_ratio_m_per_rad",
-                "loss_driving", "loss_backdriving")
+PLANT_CONFIG = ("lag", "pad_stick_speed_m_s", "static_friction_ratio", "axial_stiffness_n_per_m",
+                "axial_damping_n_s_per_m", "screw_ratio_m_per_rad", "screw_band_half_width", "screw_band_offset")
 
 
 def plant_index(model: mujoco.MjModel, params, substeps: int) -> np.ndarray:
     """The :data:`PLANT_INDEX` array of a compiled caliper model (addresses of its sensors,
-    tendons, actuators and the spindle's dof), ``substeps`` physics steps per control period."""
+    tendons, actuators and dofs), ``substeps`` physics steps per control period."""
     m = model
     return np.array([m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0],
                      m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id,
-                     m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id,
                      m.tendon("screw").id, m.actuator("screw_loss").id, m.actuator("motor").id,
-                     m.joint("spindle_rotation").dofadr[0], substeps, int(params.screw_model == "efficiency")],
-                    dtype=np.int64)
+                     m.joint("spindle_rotation").dofadr[0], m.joint("disc_rotation").dofadr[0], substeps,
+                     int(params.screw_model == "efficiency")], dtype=np.int64)
+
+
+def screw_band(params) -> tuple[float, float]:
+    """The roller screw's stick band as (half-width, offset), per newton-metre of load torque.
+
+    With the load torque ``tau_L = (L / 2 pi) F_ax`` on the spindle, the motor must
+    supply ``tau_L / eta_f`` to drive the nut against the load, and the load
+    back-drives the motor only while its torque is below ``eta_b tau_L``; in between
+    the screw sticks (Coulomb friction with a load-dependent bound). As MuJoCo dry
+    friction (symmetric, ``|f| <= frictionloss``) plus a constant torque ``o``:
+    ``frictionloss = w |tau_L|`` with ``w = (1 / eta_f - eta_b) / 2`` and
+    ``o = c tau_L`` with ``c = 1 - (1 / eta_f + eta_b) / 2`` (0 for the nominal
+    0.80 / 0.75). The ideal screw: (0, 0).
+    """
+    if params.screw_model != "efficiency":
+        return 0.0, 0.0
+    drive, back = 1.0 / params.screw_efficiency_driving, params.screw_efficiency_backdriving
+    return 0.5 * (drive - back), 1.0 - 0.5 * (drive + back)
 
 
 def plant_config(model: mujoco.MjModel, params) -> np.ndarray:
     """The :data:`PLANT_CONFIG` row of one simulation: its parameter set and compiled model.
 
-    The normal force seen by the friction law passes a first-order lag (``lag`` per
-    physics step): it keeps the explicit friction from feeding the stiff contacts' kHz
-    modes (the wedge lifting off the backward flank went unstable without it); unit DC
-    gain, so mu F_N holds exactly in steady state. The screw's axial stiffness and
-    damping are the compiled screw tendon's.
+    The normal force that sets each pad's friction bound passes a first-order lag
+    (``lag`` per physics step): it keeps the friction from feeding the stiff
+    contacts' kHz modes (the wedge lifting off the backward flank went unstable
+    without it); unit DC gain, so the bound is mu F_N exactly in steady state. The
+    screw's axial stiffness and damping are the compiled screw tendon's.
     """
     p, screw = params, model.tendon("screw").id
-    return np.array([min(1.0, model.opt.timestep / p.pad_friction_lag_s), p.pad_slip_regularisation_m_s,
-                     p.screw_friction_regularisation_rad_s, model.tendon_stiffness[screw],
-                     model.tendon_damping[screw], p.screw_ratio_m_per_rad, 1.0 / p.screw_efficiency_driving - 1.0,
-                     1.0 - p.screw_efficiency_backdriving])
+    half_width, offset = screw_band(p)
+    return np.array([min(1.0, model.opt.timestep / p.pad_friction_lag_s), p.pad_stick_speed_m_s,
+                     p.static_friction_ratio, model.tendon_stiffness[screw], model.tendon_damping[screw],
+                     p.screw_ratio_m_per_rad, half_width, offset])
 
 
 #: Layout of the float array ``config`` of :func:`sensor_readings`.
@@ -90,69 +106,75 @@ SENSOR_CONFIG = ("force_sensor_noise_std_n", "current_sensor_noise_std_a", "forc
 
 
 @numba.njit(cache=True, inline="always")
-def friction_laws(ctrl, sensordata, ten_velocity, ten_length, qvel, biasprm, normal_filtered_n, pad_friction_n,
-                  index, config, mu):  # pragma: no cover
-    """The pad friction law and the screw's efficiency loss of one simulation for its next
-    physics step, as actuator controls (the arrays are that simulation's; see
-    :func:`advance_caliper`)."""
-    lag, v_reg, w_reg = config[0], config[1], config[2]
-    k_ax, d_ax, ratio, loss_drive, loss_back = config[3], config[4], config[5], config[6], config[7]
-    # First-order lag of the normal force seen by the friction law (see MujocoPlant).
+def friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss,
+                  normal_filtered_n, index, config, mu):  # pragma: no cover
+    """The dry-friction bounds of one simulation for its next physics step: each pad's
+    Coulomb bound on its slip tendon and the roller screw's stick band on the spindle
+    (the arrays are that simulation's; see :func:`advance_caliper`). MuJoCo's solver
+    then finds the friction forces (stick below the bound, the bound while sliding)."""
+    lag, v_stick, ratio_s = config[0], config[1], config[2]
+    k_ax, d_ax, ratio, half_width, offset = config[3], config[4], config[5], config[6], config[7]
+    # First-order lag of the normal force that sets the bound (see plant_config).
     normal_filtered_n[0] += lag * (sensordata[index[0]] - normal_filtered_n[0])
     normal_filtered_n[1] += lag * (sensordata[index[1]] - normal_filtered_n[1])
     for k in range(2):
-        # Coulomb law F = mu N tanh(v_slip / v_reg), v_slip = -v_tendon, linearised in the
-        # step: its slope -c goes into the actuator's implicit bias and the control carries
-        # F + c v_tendon, so the force is F at v_tendon.
-        act = index[4 + k]
-        v_t = ten_velocity[index[2 + k]]
-        th = math.tanh(-v_t / v_reg)
-        c = mu * normal_filtered_n[k] * (1.0 - th * th) / v_reg
-        biasprm[act, 2] = -c
-        ctrl[act] = mu * normal_filtered_n[k] * th + c * v_t
-        pad_friction_n[k] = mu * normal_filtered_n[k] * th
-    if index[11]:
-        screw = index[6]
-        f_ax = k_ax * ten_length[screw] + d_ax * ten_velocity[screw]
-        omega = qvel[index[9]]
-        c = loss_drive if f_ax * omega > 0 else loss_back
-        ctrl[index[7]] = -c * ratio * abs(f_ax) * math.tanh(omega / w_reg)
+        tendon = index[2 + k]
+        # Pad Coulomb law: static coefficient mu_s = ratio mu while the pad sticks.
+        coefficient = mu * ratio_s if abs(ten_velocity[tendon]) < v_stick else mu
+        tendon_frictionloss[tendon] = coefficient * max(normal_filtered_n[k], 0.0)
+    if index[10]:
+        screw = index[4]
+        load_torque = ratio * (k_ax * ten_length[screw] + d_ax * ten_velocity[screw])
+        dof_frictionloss[index[7]] = half_width * abs(load_torque)
+        ctrl[index[5]] = offset * load_torque
 
 
 @numba.njit(cache=True, inline="always")
-def advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, qvel, biasprm,
-                    normal_filtered_n, pad_friction_n, index, config, motor_voltage_v, mu):  # pragma: no cover
-    """One control period of one caliper simulation: per physics step, the pad friction
-    law and the screw's efficiency loss as actuator controls (:func:`friction_laws`),
-    then ``mj_step``.
+def advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss,
+                    dof_frictionloss, normal_filtered_n, index, config, motor_voltage_v, mu):  # pragma: no cover
+    """One control period of one caliper simulation: per physics step, the dry-friction
+    bounds of the pads and the screw (:func:`friction_laws`), then ``mj_step``.
 
     Parameters
     ----------
     model_ptr, data_ptr : ``mjModel`` / ``mjData`` addresses (``_address``).
-    ctrl, sensordata, ten_velocity, ten_length, qvel : the data's arrays (views).
-    biasprm : the model's ``actuator_biasprm`` (view; the friction's implicit slope is written there).
+    ctrl, sensordata, ten_velocity, ten_length : the data's arrays (views).
+    tendon_frictionloss, dof_frictionloss : the model's arrays (views; the bounds are written there).
     normal_filtered_n : (2,) lagged pad normal forces, N (state, updated in place).
-    pad_friction_n : (2,) pad friction forces of the last physics step, N (written).
     index, config : :data:`PLANT_INDEX` / :data:`PLANT_CONFIG` layouts.
     motor_voltage_v : motor terminal voltage, V.
-    mu : pad/disc friction coefficient.
+    mu : kinetic pad/disc friction coefficient.
     """
-    ctrl[index[8]] = motor_voltage_v
-    for _ in range(index[10]):
-        friction_laws(ctrl, sensordata, ten_velocity, ten_length, qvel, biasprm, normal_filtered_n, pad_friction_n,
-                      index, config, mu)
+    ctrl[index[6]] = motor_voltage_v
+    for _ in range(index[9]):
+        friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss,
+                      normal_filtered_n, index, config, mu)
         MJ_STEP(model_ptr, data_ptr)
 
 
 @numba.njit(cache=True)
-def batch_friction_laws(ctrl, sensordata, ten_velocity, ten_length, qvel, biasprm, normal_filtered_n,
-                        pad_friction_n, index, config, mu, alive):  # pragma: no cover
+def batch_friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss,
+                        normal_filtered_n, index, config, mu, alive):  # pragma: no cover
     """:func:`friction_laws` for every simulation of a ``mujoco.batch`` whose ``alive`` is set
     (arrays with a leading batch axis; ``config``: one :data:`PLANT_CONFIG` row per member)."""
     for b in range(ctrl.shape[0]):
         if alive[b]:
-            friction_laws(ctrl[b], sensordata[b], ten_velocity[b], ten_length[b], qvel[b], biasprm[b],
-                          normal_filtered_n[b], pad_friction_n[b], index, config[b], mu[b])
+            friction_laws(ctrl[b], sensordata[b], ten_velocity[b], ten_length[b], tendon_frictionloss[b],
+                          dof_frictionloss[b], normal_filtered_n[b], index, config[b], mu[b])
+
+
+def pad_friction_forces_n(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """The pads' friction forces (inner, outer) along their slip tendons, N, from the solver's
+    dry-friction rows (0 for a pad without a row: no normal force). Positive brakes a
+    forward-turning disc."""
+    out = np.zeros(2)
+    tendons = (model.tendon("pad_inner_slip").id, model.tendon("pad_outer_slip").id)
+    rows = np.flatnonzero(data.efc_type == mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
+    for r in rows:
+        tendon = int(data.efc_id[r])
+        if tendon in tendons:
+            out[tendons.index(tendon)] = data.efc_force[r]
+    return out
 
 
 @numba.njit(cache=True, inline="always")

@@ -67,7 +67,8 @@ def measurement_arrays(m) -> tuple[np.ndarray, ...]:
 NATIVE_COLUMNS = ("clamp_force_n", "clamp_force_measured_n", "motor_angle_rad", "motor_angle_measured_rad",
                   "motor_speed_rad_s", "motor_current_a", "motor_current_demand_a", "motor_voltage_v",
                   "motor_power_w", "battery_current_a", "wedge_position_m", "brake_torque_nm", "disc_speed_rad_s",
-                  "wheel_direction", "demand_n", "trajectory_n", "diagnosis_flag", "mu")
+                  "wheel_direction", "demand_n", "trajectory_n", "diagnosis_flag", "mu", "disc_angle_rad",
+                  "load_torque_nm")
 _DIVERGED = 1
 
 
@@ -84,13 +85,14 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
     last measurement (force, angle, current, direction), updated. Returns ``(steps
     done, next row, status, last voltage)``; status 1: diverged in the last step done.
     """
-    (dt, trajectory_n, diagnosis_flag, demand_n, mu_steps, disc_steps, disc_actuator, plant_views, normal_filtered_n,
-     pad_friction_n, pad_normal_n, index, config, voltage_limit_v, qpos, qvel, act, warning_number, warnings_seen,
-     state_index, caliper, noise, sensor_config, reading, record, row0, record_every, power_config) = run
-    model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, dqvel, biasprm = plant_views
+    (dt, trajectory_n, diagnosis_flag, demand_n, mu_steps, disc_steps, disc_actuator, load_steps, plant_views,
+     normal_filtered_n, pad_normal_n, index, config, voltage_limit_v, qpos, qvel, act, qfrc_constraint, qfrc_applied,
+     warning_number, warnings_seen, state_index, caliper, noise, sensor_config, reading, record, row0, record_every,
+     power_config) = run
+    model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, ten_frictionloss, dof_frictionloss = plant_views
     wedge_q, spindle_q, bridge_q = state_index[0], state_index[1], state_index[2]
-    spindle_v, disc_v = state_index[4], state_index[5]
-    supply_v, quiescent_a, radius_m = power_config[0], power_config[1], power_config[2]
+    spindle_v, disc_v, disc_q = state_index[4], state_index[5], state_index[6]
+    supply_v, quiescent_a = power_config[0], power_config[1]
     force_r, angle_r, current_r, direction_r = reading[0, 0:1], reading[1, 0:1], reading[2, 0:1], reading[3, 0:1]
     voltage = np.zeros(1)
     current_demand = np.zeros(1)
@@ -104,10 +106,11 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
         mu = mu_steps[k]
         if disc_actuator >= 0:
             ctrl[disc_actuator] = disc_steps[k]
+        qfrc_applied[disc_v] = load_steps[k]
         controller_step(k, k * dt, arrays, demand, force_r, angle_r, current_r, direction_r, voltage, current_demand)
         u = min(max(voltage[0], -voltage_limit_v), voltage_limit_v)
-        advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, dqvel, biasprm,
-                        normal_filtered_n, pad_friction_n, index, config, u, mu)
+        advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, ten_frictionloss,
+                        dof_frictionloss, normal_filtered_n, index, config, u, mu)
         pad_normal_n[0] = sensordata[index[0]]
         pad_normal_n[1] = sensordata[index[1]]
         # MuJoCo resets the data on a bad acceleration and only counts a warning.
@@ -131,10 +134,10 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
             r[0], r[1], r[2], r[3] = true_force[0], force_r[0], qpos[spindle_q], angle_r[0]
             r[4], r[5], r[6], r[7] = qvel[spindle_v], act[0], current_demand[0], u
             r[8], r[9], r[10] = power, power / supply_v + quiescent_a, qpos[wedge_q]
-            r[11] = (pad_friction_n[0] + pad_friction_n[1]) * radius_m
+            r[11] = -qfrc_constraint[disc_v]  # the pads' friction torque (see MujocoPlant.brake_torque_nm)
             r[12], r[13] = qvel[disc_v], direction_r[0]
             r[14], r[15], r[16] = demand[0], trajectory_n[0], 1.0 if diagnosis_flag[0] else 0.0
-            r[17] = mu
+            r[17], r[18], r[19] = mu, qpos[disc_q], load_steps[k]
             row += 1
     return n, row, 0, u
 
@@ -173,11 +176,11 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     record = np.zeros((n_rows, len(NATIVE_COLUMNS)))
     q, v = plant._q, plant._v
     state_index = np.array([q["wedge_x"], q["spindle_rotation"], q["caliper_bridge"], v["wedge_x"],
-                            v["spindle_rotation"], plant._disc_dof], dtype=np.int64)
+                            v["spindle_rotation"], plant._disc_dof, q["disc_rotation"]], dtype=np.int64)
     linear = p.caliper_stiffness_law == "linear"
     caliper = np.array([0.0 if linear else 1.0, p.caliper_stiffness_n_per_m, p.caliper_k1_n_per_m,
                         p.caliper_k3_n_per_m3])
-    power_config = np.array([p.supply_voltage_v, p.quiescent_current_a, p.effective_radius_m])
+    power_config = np.array([p.supply_voltage_v, p.quiescent_current_a])
     times = np.arange(n_steps) * dt
     if scenario.batch_mu is not None:
         mu_steps = np.full(n_steps, float(scenario.batch_mu[0]))
@@ -188,6 +191,7 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     bench = scenario.disc_mode == "bench"
     disc_steps = scenario.disc_speed_rad_s.sample(times) if bench else np.zeros(n_steps)
     disc_actuator = plant._disc_act if bench else -1
+    load_steps = scenario.load_torque_nm.sample(times)
     limit = float(plant.available_voltage_v[0])
     check_every = plant._check_every
     demand = scenario.demand_n.sample(times)
@@ -196,9 +200,9 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     while k < n_steps:
         # Python takes over at the plant's full divergence checks only.
         count = min(n_steps, (k // check_every + 1) * check_every) - k
-        run = (dt, parts.trajectory_n, parts.diagnosis_flag, demand, mu_steps, disc_steps, disc_actuator,
-               plant._views[0], plant._normal_filtered[0], plant.pad_friction_n[0], plant.pad_normal_n[0],
-               plant._index, plant._config, limit, d.qpos, d.qvel, d.act, d.warning.number, plant._warnings_seen[0],
+        run = (dt, parts.trajectory_n, parts.diagnosis_flag, demand, mu_steps, disc_steps, disc_actuator, load_steps,
+               plant._views[0], plant._normal_filtered[0], plant.pad_normal_n[0], plant._index, plant._config, limit,
+               d.qpos, d.qvel, d.act, d.qfrc_constraint, d.qfrc_applied, d.warning.number, plant._warnings_seen[0],
                state_index, caliper, plant.sensors.draw_noise(count), plant.sensors.config, reading, record, row,
                record_every, power_config)
         done, row, status, u = parts.closed_loop(k, count, parts.arrays, run)
@@ -207,6 +211,7 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
         plant._steps += done
         plant.time_s = plant._steps * dt
         plant.last_voltage_v = np.array([u])
+        plant.load_torque_nm = np.array([load_steps[k + done - 1]])
         try:
             if status == _DIVERGED or plant._steps % check_every == 0:
                 plant._check_divergence(full=plant._steps % check_every == 0)

@@ -57,9 +57,6 @@ class BrakeParameters:
     screw_efficiency_driving: float = _f(0.80, "eta_f: screw efficiency, motor driving the load")
     screw_efficiency_backdriving: float = _f(0.75, "eta_b: screw efficiency, load back-driving the motor")
     screw_model: str = field(default="efficiency", metadata={"doc": "roller-screw model: ideal | efficiency"})
-    screw_friction_regularisation_rad_s: float = _f(
-        5.0, "motor speed over which the screw's efficiency loss is regularised (tanh)"
-    )
     axial_stiffness_n_per_m: float = _f(1.0e8, "K_Axial: screw, bearings and housing")
     axial_damping_n_s_per_m: float = _f(800.0, "D_Axial: screw, bearings and housing")
     rod_length_m: float = _f(0.025, "l_rod: jointed rod between spindle nut and wedge")
@@ -82,7 +79,9 @@ class BrakeParameters:
     wheel_radius_m: float = _f(0.3, "rolling radius used to express rig speed in km/h (assumed)")
     bench_disc_speed_rad_s: float = _f(36.0, "roller-bench disc speed: about 5 m/s at r_eff (assumed)")
     pad_friction_lag_s: float = _f(5e-4, "time constant of the pad normal force seen by the friction law")
-    pad_slip_regularisation_m_s: float = _f(1.0e-3, "slip speed of the tanh-regularised Coulomb law at the pads")
+    static_friction_ratio: float = _f(1.0, "mu_s / mu: static over kinetic pad friction (in [1, 2])")
+    pad_stick_speed_m_s: float = _f(
+        1.0e-4, "slip speed below which a pad counts as sticking and its static bound mu_s N applies")
     # --- sensors -----------------------------------------------------------------
     force_sensor_range_n: float = _f(90e3, "clamp-force sensor range (Hall sensor on the caliper deflection)")
     force_sensor_bits: int = field(default=10, metadata={"doc": "clamp-force sensor resolution, bits",
@@ -121,6 +120,8 @@ class BrakeParameters:
         for name in ("screw_efficiency_driving", "screw_efficiency_backdriving"):
             if getattr(self, name) > 1.0:
                 raise ValueError(f"{name}: must be in (0, 1], got {getattr(self, name)!r}")
+        if not 1.0 <= self.static_friction_ratio <= 2.0:
+            raise ValueError(f"static_friction_ratio: must be in [1, 2] (mu_s >= mu), got {self.static_friction_ratio!r}")
         if self.effective_radius_m >= self.disc_radius_m:
             raise ValueError("effective_radius_m: must be smaller than disc_radius_m")
         if self.timestep_s > 1e-3:

@@ -166,6 +166,29 @@ class BrakePlant(ABC):
     def set_disc_speed(self, speed_rad_s: np.ndarray | float) -> None:
         """Set the bench's disc speed (or the free rig's current speed), rad/s."""
 
+    #: Whether the plant has friction at standstill (stick at the pads and the screw),
+    #: so that standstill scenarios (a load torque on a stopped disc) mean something.
+    has_standstill_friction: bool = False
+
+    def set_load_torque(self, torque_nm: np.ndarray | float) -> None:
+        """A constant external torque on the disc, N m (positive turns it forward)."""
+        raise ValueError(f"{type(self).__name__} has no standstill friction (no stick at the pads or the screw): "
+                         "a load torque on the disc needs the multibody plant")
+
+    @property
+    def disc_angle_rad(self) -> np.ndarray:
+        """Disc rotation since the start, rad, shape (B,) (NaN where the plant does not track it)."""
+        return np.full(self.batch_size, np.nan)
+
+    @property
+    def load_torque_nm(self) -> np.ndarray:
+        """External torque on the disc, N m, shape (B,)."""
+        return getattr(self, "_load_torque_nm", np.zeros(self.batch_size))
+
+    @load_torque_nm.setter
+    def load_torque_nm(self, value: np.ndarray) -> None:
+        self._load_torque_nm = np.asarray(value, dtype=float)
+
     # --- shared ---------------------------------------------------------------------
     def clear_faults(self) -> None:
         """Undo every injected fault: healthy sensors, full supply voltage."""

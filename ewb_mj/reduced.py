@@ -53,6 +53,10 @@ __all__ = [
     "static_operating_point",
     "static_spindle_force_n",
     "max_holdable_force_n",
+    "approach_limit_force_n",
+    "hold_limit_force_n",
+    "standstill_approach_limit_force_n",
+    "self_locking_band_nm",
     "flank_force_n",
 ]
 
@@ -183,40 +187,94 @@ def flank_force_n(p: BrakeParameters, mu: float, direction: str, clamp_force_n: 
                  - f_rod * (rod_dir @ normal))
 
 
-def max_holdable_force_n(p: BrakeParameters, mu: float, direction: str) -> float:
-    """Largest clamp force the motor can bring up and hold at 12 V stall, N.
+def _stall_limited_force_n(p: BrakeParameters, mu_signed: float, direction: str, torque_factor: float) -> float:
+    """Largest clamp force whose static screw torque ``(L / 2 pi) |F_ax| torque_factor`` the
+    motor's 12 V stall torque covers, N (capped at the force sensor's range).
 
-    Reaching the force quasi-statically, the motor supplies
-    ``(L / 2 pi) |F_ax| e`` with ``e = 1 / eta_f`` while it pushes the wedge in
-    (mu < tan alpha) and ``e = eta_b`` while it holds back a wedge that is
-    pulled in (mu > tan alpha). Holding it at standstill takes the ideal torque
-    ``(L / 2 pi) |F_ax|``: the multibody model's screw loss is a regularised
-    Coulomb torque that vanishes at standstill (no stick), so the envelope uses
-    ``max(e, 1)``; ``e = 1`` for the ideal screw. The result is capped at the
-    force sensor's range (the caliper's design range).
+    ``mu_signed``: the friction coefficient of the wedge balance, negative when the pad
+    friction opposes the wedge's travel (a pad dragged over a stopped disc).
     """
     a = p.wedge_angle_rad
-    excess = abs(math.tan(a) - mu) * math.cos(a)
+    excess = abs(math.tan(a) - mu_signed) * math.cos(a)
     cap = p.force_sensor_range_n
     if excess < 1e-12:
         return cap
-    if p.screw_model == "ideal":
-        eff = 1.0
-    else:
-        eff = 1.0 / p.screw_efficiency_driving if mu < math.tan(a) else p.screw_efficiency_backdriving
-        eff = max(eff, 1.0)
     sigma = _sign(direction)
-    torque = p.stall_torque_nm
     force = cap
     for _ in range(50):
         s = _flank_travel_from_force(p, min(force, cap))
         g, _ = rod_transmission(p, s, sigma)
-        new = torque * abs(float(g)) / (p.screw_ratio_m_per_rad * excess * eff)
+        new = p.stall_torque_nm * abs(float(g)) / (p.screw_ratio_m_per_rad * excess * torque_factor)
         if abs(new - force) < 1e-6:
             force = new
             break
         force = new
     return float(min(force, cap))
+
+
+def _screw_factors(p: BrakeParameters) -> tuple[float, float]:
+    """(1 / eta_f, eta_b) of the screw model: the motor torque per newton-metre of load torque
+    when it drives the load, and when the load drives it (1, 1 for the ideal screw)."""
+    if p.screw_model == "ideal":
+        return 1.0, 1.0
+    return 1.0 / p.screw_efficiency_driving, p.screw_efficiency_backdriving
+
+
+def approach_limit_force_n(p: BrakeParameters, mu: float, direction: str) -> float:
+    """Largest clamp force the 12 V motor brings up with the disc turning, N (quasi-static).
+
+    While it pushes the wedge in (mu < tan alpha) the motor drives the load and supplies
+    ``(L / 2 pi) |F_ax| / eta_f``; while it holds back a wedge that is pulled in
+    (mu > tan alpha) the load back-drives it and it supplies ``eta_b (L / 2 pi) |F_ax|``.
+    A constant 12 V stalls the motor here (``ewb-mj simulate --controller open-loop``).
+    """
+    drive, back = _screw_factors(p)
+    return _stall_limited_force_n(p, mu, direction, drive if mu < math.tan(p.wedge_angle_rad) else back)
+
+
+def hold_limit_force_n(p: BrakeParameters, mu: float, direction: str) -> float:
+    """Largest clamp force the 12 V motor holds once it is there, N: the screw sticks while the
+    motor torque lies in its band, so holding takes only ``eta_b (L / 2 pi) |F_ax|``."""
+    return _stall_limited_force_n(p, mu, direction, _screw_factors(p)[1])
+
+
+def max_holdable_force_n(p: BrakeParameters, mu: float, direction: str) -> float:
+    """Largest clamp force the motor can bring up, hold and also bring back down, N: the
+    envelope a closed loop works in.
+
+    Bringing a force down against a self-energising wedge (mu > tan alpha) means driving
+    the nut against the load, as bringing it up does below tan alpha: both take
+    ``(L / 2 pi) |F_ax| / eta_f`` at 12 V stall (``1`` for the ideal screw). Between this
+    and :func:`approach_limit_force_n` (mu > tan alpha) a force can be reached and held but
+    not reduced. The result is capped at the force sensor's range (the caliper's design range).
+    """
+    return _stall_limited_force_n(p, mu, direction, _screw_factors(p)[0])
+
+
+def standstill_approach_limit_force_n(p: BrakeParameters, mu_static: float, direction: str) -> float:
+    """Largest clamp force the 12 V motor brings up with the disc at rest, N.
+
+    The wedge's travel drags the inner pad over the stopped disc (whose other face is
+    held by the outer pad), so the static pad friction ``mu_s F_N`` opposes the apply:
+    the spindle must supply ``cos(alpha) (tan(alpha) + mu_s) F_N`` (forward), driving the
+    load, ``/ eta_f``. No self-energisation at standstill.
+    """
+    return _stall_limited_force_n(p, -mu_static, direction, _screw_factors(p)[0])
+
+
+def self_locking_band_nm(p: BrakeParameters, mu_static: float, clamp_force_n: float) -> tuple[float, float]:
+    """Load torques on a stopped disc that a wedge held with no spindle force keeps, N m.
+
+    With zero spindle force the flank pushes the wedge out with ``F_N tan(alpha)``
+    (forward flank), which the inner pad's static friction must hold; the disc then
+    carries ``T - F_N r tan(alpha)`` on the outer pad: both within ``mu_s F_N`` for
+    ``F_N r (tan(alpha) - mu_s) <= T <= F_N r (tan(alpha) + mu_s)``, and only if
+    ``mu_s >= tan(alpha)`` (else the wedge slides out whatever the load). Positive
+    ``T`` turns the disc forward.
+    """
+    t = math.tan(p.wedge_angle_rad)
+    base = clamp_force_n * p.effective_radius_m
+    return base * (t - mu_static), base * (t + mu_static)
 
 
 def reduced_model(p: BrakeParameters, mu: float, direction: str = "forward", clamp_force_n: float = 10e3,

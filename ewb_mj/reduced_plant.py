@@ -72,6 +72,7 @@ class ReducedPlant(BrakePlant):
             np.broadcast_to(np.asarray(state, dtype=float), (self.batch_size, 5)))
         self.time_s = 0.0
         self.last_voltage_v = np.zeros(self.batch_size)
+        self._disc_angle = np.zeros(self.batch_size)
         return self.measure()
 
     def set_disc_speed(self, speed_rad_s: np.ndarray | float) -> None:
@@ -87,6 +88,7 @@ class ReducedPlant(BrakePlant):
             _, ad, bd, ed = self._discrete(*key)
             x_new[b] = ad @ self._x[b] + bd * motor_voltage_v[b] + ed
         self._x = x_new
+        self._disc_angle = self._disc_angle + self._disc * self.control_period_s
         if self.disc_mode == "free":
             torque = self.brake_torque_nm
             inertia = self.params.rig_inertia_kg_m2 + 0.5 * self.params.disc_mass_kg * self.params.disc_radius_m**2
@@ -97,6 +99,11 @@ class ReducedPlant(BrakePlant):
     @property
     def true_state(self) -> np.ndarray:
         return self._x.copy()
+
+    @property
+    def disc_angle_rad(self) -> np.ndarray:
+        """Disc rotation since the start, rad (the disc speed integrated per control period)."""
+        return self._disc_angle.copy()
 
     @property
     def clamp_force_n(self) -> np.ndarray:

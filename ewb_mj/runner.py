@@ -57,6 +57,8 @@ COLUMNS = (
     "disc_speed_rad_s",
     "wheel_direction",
     "diagnosis_flag",
+    "disc_angle_rad",
+    "load_torque_nm",
 )
 
 #: ``on_sample(t_s, plant, row)``: called after every recorded step; ``row`` maps
@@ -108,6 +110,10 @@ def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: di
             else:
                 plant.set_disc_speed(w)
             state["disc_target"] = w
+    load = scenario.load_torque_nm(t_s)
+    if load != state["load_torque_nm"]:
+        plant.set_load_torque(load)
+        state["load_torque_nm"] = load
     if "last_measurement" in state:
         injector.apply(plant, t_s, state["last_measurement"])
 
@@ -170,7 +176,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     plant.set_disc_speed(scenario.disc_speed_rad_s(0.0))
     injector = FaultInjector(scenario, plant.params, fail_safe)
     state: dict = {"faults": injector, "disc_target": scenario.disc_speed_rad_s(0.0),
-                   "mu_resolution": float(mu_resolution)}
+                   "mu_resolution": float(mu_resolution), "load_torque_nm": 0.0}
     _apply_scenario(plant, scenario, 0.0, state)
     measurement = plant.measure()
     from .mujoco_plant import SimulationDiverged
@@ -184,7 +190,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                  and type(plant).motor_power_w is BrakePlant.motor_power_w)
     supply_v, quiescent_a = plant.params.supply_voltage_v, plant.params.quiescent_current_a
     varying = bool((len(scenario.mu.times_s) > 1 and scenario.batch_mu is None) or scenario.faults
-                   or (scenario.disc_mode == "bench" and len(scenario.disc_speed_rad_s.times_s) > 1))
+                   or (scenario.disc_mode == "bench" and len(scenario.disc_speed_rad_s.times_s) > 1)
+                   or len(scenario.load_torque_nm.times_s) > 1)
     demand_value = None
     demand = np.zeros(b)
     nan_current = np.full(b, np.nan)
@@ -249,6 +256,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                 "disc_speed_rad_s": plant.disc_speed_rad_s,
                 "wheel_direction": measurement.wheel_direction,
                 "diagnosis_flag": controller.diagnosis_flag,
+                "disc_angle_rad": plant.disc_angle_rad,
+                "load_torque_nm": plant.load_torque_nm,
             }
             t_row = (k + 1) * dt
             out["t_s"][row_i] = t_row

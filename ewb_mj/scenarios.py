@@ -21,8 +21,8 @@ import numpy as np
 
 from .params import BrakeParameters
 
-__all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "FAULT_SCENARIO_NAMES", "build_scenario", "FAULT_KINDS",
-           "DIRECTIONS"]
+__all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "FAULT_SCENARIO_NAMES", "STANDSTILL_SCENARIO_NAMES",
+           "build_scenario", "FAULT_KINDS", "DIRECTIONS"]
 
 DIRECTIONS = ("forward", "backward")
 #: Faults the runner can inject (see :class:`Fault`).
@@ -179,6 +179,10 @@ class Scenario:
     fail_safe: bool = False
     #: Options passed to the controller's factory, e.g. ``(("current_limit_a", 40.0),)``.
     controller_options: tuple[tuple[str, float], ...] = ()
+    #: External torque on the disc against time, N m (positive turns it forward; ``park``).
+    load_torque_nm: Profile = field(default_factory=lambda: Profile.constant(0.0))
+    #: Whether the scenario needs friction at standstill (stick), which only the multibody plant has.
+    needs_standstill_friction: bool = False
 
     @property
     def batch_size(self) -> int:
@@ -204,6 +208,7 @@ class Scenario:
             "faults": [f.to_dict() for f in self.faults],
             "fail_safe": self.fail_safe,
             "controller_options": dict(self.controller_options),
+            "load_torque_nm": self.load_torque_nm.to_dict(),
             "batch_mu": list(self.batch_mu) if self.batch_mu is not None else None,
             "step_time_s": self.step_time_s,
             "step_from_n": self.step_from_n,
@@ -218,8 +223,18 @@ class Scenario:
 FAULT_SCENARIO_NAMES = ("power-loss", "power-loss-failsafe", "sensor-stuck", "sensor-noisy", "encoder-dropout",
                         "current-limit", "mu-jump")
 
+#: Scenarios at standstill: they need friction with stick (the multibody plant).
+STANDSTILL_SCENARIO_NAMES = ("park", "park-unpowered", "stop-and-hold")
+
 SCENARIO_NAMES = ("step", "step-40kN", "steps-1-5-1kN", "ramp-15kN", "mu-sweep", "reversal", "fade", "stop",
-                  "stuck-sensor", *FAULT_SCENARIO_NAMES)
+                  "stuck-sensor", *FAULT_SCENARIO_NAMES, *STANDSTILL_SCENARIO_NAMES)
+
+#: ``park``: the load torque comes on at this time, s (the apply has settled).
+T_LOAD_S = 0.6
+#: ``park-unpowered``: the motor voltage is forced to 0 from this time, s.
+T_POWER_CUT_S = 1.0
+#: ``stop-and-hold``: holding at standstill after the stop, s.
+HOLD_AFTER_STOP_S = 1.0
 
 #: Time at which the fault scenarios' fault strikes, s (the step of T_STEP_S has settled).
 T_FAULT_S = 0.25
@@ -234,7 +249,7 @@ def _step(value_n: float, t_s: float = T_STEP_S) -> Profile:
 
 def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direction: str = "forward",
                    demand_n: float | None = None, duration_s: float | None = None,
-                   fail_safe: bool = False) -> Scenario:
+                   fail_safe: bool = False, load_torque_nm: float | None = None) -> Scenario:
     """Build a named scenario.
 
     Parameters
@@ -249,6 +264,17 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
     duration_s : override the scenario's duration, s.
     fail_safe : model the fail-safe release on power loss (``power-loss``; the
         same as ``power-loss-failsafe``).
+    load_torque_nm : ``park``, ``park-unpowered``: the load torque on the disc from
+        ``T_LOAD_S``, N m (default 1000; its sign is the direction's: the way the
+        vehicle would roll).
+
+    Standstill scenarios (:data:`STANDSTILL_SCENARIO_NAMES`, free disc):
+    ``park``: the disc at rest, the demand (default 20 kN) at ``T_STEP_S``, the
+    load torque from ``T_LOAD_S``, 3 s; the wheel-speed sensor reads 0 throughout,
+    so the wedge takes the flank a controller allocates at standstill (forward
+    after a start). ``park-unpowered``: ``park``, and the motor voltage forced to 0
+    (the bridge shorting the windings, a ``power-loss`` fault) from ``T_POWER_CUT_S``.
+    ``stop-and-hold``: ``stop``, then ``HOLD_AFTER_STOP_S`` of holding at standstill.
 
     Fault scenarios (:data:`FAULT_SCENARIO_NAMES`): a step to the demand at
     ``T_STEP_S`` (20 kN for ``power-loss``, 10 kN otherwise), held; at
@@ -331,6 +357,9 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
                         step_to_n=force, hold_window_s=(T_STEP_S, dur),
                         extra={"initial_speed_kmh": STOP_SPEED_KMH}, **common)
 
+    if name in STANDSTILL_SCENARIO_NAMES:
+        return _standstill_scenario(name, params, mu, direction, demand_n, duration_s, load_torque_nm, common)
+
     if name in FAULT_SCENARIO_NAMES and name != "sensor-stuck":
         return _fault_scenario(name, params, mu, direction, demand_n, duration_s, fail_safe, bench, common)
 
@@ -344,6 +373,52 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
                     duration_s=dur, demand_n=demand, mu=const_mu, disc_speed_rad_s=bench, trajectory_mode="comfort",
                     faults=(Fault(t_fault, "stuck-force-sensor"),), step_time_s=T_STEP_S, step_from_n=0.0,
                     step_to_n=force, hold_window_s=(T_STEP_S, t_fault), **common)
+
+
+def _stop_duration_s(params: BrakeParameters, mu: float, force_n: float) -> float:
+    """Time the ``stop`` takes at a clamp force, s (the rig inertia against 2 mu F_N r_eff),
+    from the step's time, at least 0.5 s."""
+    w0 = STOP_SPEED_KMH / 3.6 / params.wheel_radius_m
+    inertia = params.rig_inertia_kg_m2 + 0.5 * params.disc_mass_kg * params.disc_radius_m**2
+    torque = 2.0 * mu * force_n * params.effective_radius_m
+    return max(0.5, T_STEP_S + 0.15 + inertia * w0 / torque) if torque > 0 else 10.0
+
+
+def _standstill_scenario(name: str, params: BrakeParameters, mu: float, direction: str, demand_n: float | None,
+                         duration_s: float | None, load_torque_nm: float | None, common: dict) -> Scenario:
+    """The standstill scenarios (see :func:`build_scenario`)."""
+    sign = 1.0 if direction == "forward" else -1.0
+    if load_torque_nm is not None and not (math.isfinite(load_torque_nm) and abs(load_torque_nm) <= 1e5):
+        raise ValueError(f"load torque: must be in [-1e5, 1e5] N m, got {load_torque_nm}")
+    if name == "stop-and-hold":
+        force = demand_n if demand_n is not None else 25e3
+        stop_s = _stop_duration_s(params, mu, force)
+        dur = duration_s or round(stop_s + HOLD_AFTER_STOP_S, 3)
+        w0 = sign * STOP_SPEED_KMH / 3.6 / params.wheel_radius_m
+        return Scenario(name=name, description=f"stop of the rig inertia from {STOP_SPEED_KMH:g} km/h with "
+                                               f"{force / 1e3:g} kN at mu = {mu:g}, then {HOLD_AFTER_STOP_S:g} s "
+                                               "held at standstill",
+                        duration_s=dur, demand_n=_step(force), mu=Profile.constant(mu),
+                        disc_speed_rad_s=Profile.constant(w0), disc_mode="free", trajectory_mode="abs",
+                        step_time_s=T_STEP_S, step_to_n=force, hold_window_s=(dur - HOLD_AFTER_STOP_S, dur),
+                        needs_standstill_friction=True,
+                        extra={"initial_speed_kmh": STOP_SPEED_KMH, "standstill_hold_window_s":
+                               [dur - HOLD_AFTER_STOP_S, dur]}, **common)
+    force = demand_n if demand_n is not None else 20e3
+    torque = sign * abs(load_torque_nm if load_torque_nm is not None else 1000.0)
+    dur = duration_s or 3.0
+    faults: tuple[Fault, ...] = ()
+    what = ""
+    if name == "park-unpowered":
+        faults = (Fault(T_POWER_CUT_S, "power-loss"),)
+        what = f"; motor voltage 0 from {T_POWER_CUT_S:g} s"
+    return Scenario(name=name, description=f"park: {force / 1e3:g} kN on the stopped disc at mu = {mu:g}, "
+                                           f"{torque:+g} N m load from {T_LOAD_S:g} s{what}",
+                    duration_s=dur, demand_n=_step(force), mu=Profile.constant(mu),
+                    disc_speed_rad_s=Profile.constant(0.0), disc_mode="free", trajectory_mode="comfort",
+                    faults=faults, step_time_s=T_STEP_S, step_to_n=force, hold_window_s=(T_STEP_S, dur),
+                    load_torque_nm=Profile((0.0, T_LOAD_S, T_LOAD_S), (0.0, 0.0, torque)),
+                    needs_standstill_friction=True, **common)
 
 
 #: The controllers' nominal current limit, A (``current-limit`` halves it).

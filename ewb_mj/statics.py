@@ -37,8 +37,10 @@ def direction_sign(direction: str) -> int:
 
 class RigServo:
     """The statics rig's servo (true states): PD on the motor angle around the
-    reduced model's static motor angle, integral on the clamp-force error, and
-    the static torque as voltage feed-forward.
+    reduced model's static motor angle, integral on the clamp-force error (once
+    the ramp is done), and the static torque of the approach as voltage
+    feed-forward (through the roller screw's efficiency: ``tau_L / eta_f`` while
+    the motor drives the load, ``eta_b tau_L`` while the load drives the motor).
 
     Parameters
     ----------
@@ -51,6 +53,8 @@ class RigServo:
     kp_v_per_rad = 20.0
     kd_v_s_per_rad = 0.025
     ki_rad_per_n_s = 0.01
+    #: The ramp's end as a fraction of the static motor angle.
+    approach_fraction = 0.999
 
     def __init__(self, p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
                  ramp_time_s: float = 0.15) -> None:
@@ -60,17 +64,31 @@ class RigServo:
         self.clamp_force_n = clamp_force_n
         self.ramp_time_s = ramp_time_s
         self.integral_rad = 0.0
+        # The approach: the motor drives the load when the axial force opposes the
+        # wedge's travel (mu < tan alpha), else the wedge's pull back-drives it.
+        drives = self.op["spindle_force_axial_n"] * self.op["motor_angle_rad"] > 0
+        if p.screw_model != "efficiency":
+            self.approach_efficiency = 1.0
+        else:
+            self.approach_efficiency = 1.0 / p.screw_efficiency_driving if drives else p.screw_efficiency_backdriving
 
     def voltage(self, t_s: float, plant: MujocoPlant) -> float:
         """Voltage command at time ``t_s`` for the plant's first simulation, V."""
         p = self.p
-        frac = min(1.0, t_s / self.ramp_time_s)
+        # A smooth (cosine) ramp: no motor speed left at its end, so no overshoot that the
+        # motor would have to pull back against a self-energising wedge (at mu = 1 that takes
+        # 1 / eta_f of the load torque, which is the stall torque near 20 kN).
+        frac = 0.5 - 0.5 * math.cos(math.pi * min(1.0, t_s / self.ramp_time_s))
         x = plant.true_state[0]
         f_now = plant.clamp_force_n[0]
         # More force needs more motor angle forward, less (more negative) backward.
-        self.integral_rad += self.sign * self.ki_rad_per_n_s * (frac * self.clamp_force_n - f_now) * p.timestep_s
-        theta_ref = frac * self.op["motor_angle_rad"] + self.integral_rad
-        tau_ff = frac * self.op["spindle_force_axial_n"] * p.screw_ratio_m_per_rad
+        # The ramp stops short of the static angle and the integral walks the rest, only
+        # ever onward: the screw sticks whenever the motor stops, and an overshoot would
+        # have to cross the whole stick band to come back.
+        if t_s >= self.ramp_time_s:
+            self.integral_rad += self.sign * self.ki_rad_per_n_s * max(self.clamp_force_n - f_now, 0.0) * p.timestep_s
+        theta_ref = frac * self.approach_fraction * self.op["motor_angle_rad"] + self.integral_rad
+        tau_ff = frac * self.op["spindle_force_axial_n"] * p.screw_ratio_m_per_rad * self.approach_efficiency
         return (p.motor_resistance_ohm * tau_ff / p.motor_torque_constant_nm_per_a
                 + self.kp_v_per_rad * (theta_ref - x[2]) - self.kd_v_s_per_rad * x[3])
 

@@ -88,9 +88,9 @@
       </body>
 
       <!-- Motor rotor + roller-screw spindle, axis parallel to the forward flank;
-           J_M as armature, D_M as joint damping. -->
+           J_M as armature, D_M as joint damping, the screw's dry friction as frictionloss. -->
       <body name="spindle" pos="-0.0716830941 -0.0608111079 0">
-        <joint name="spindle_rotation" type="hinge" axis="0.939692621 0.342020143 0" armature="1.5e-05" damping="0.0001"/>
+        <joint name="spindle_rotation" type="hinge" axis="0.939692621 0.342020143 0" armature="1.5e-05" damping="0.0001" frictionloss="0" solreffriction="-1e10 -2e7" solimpfriction="0.99 0.99 0.001 0.5 2"/>
         <inertial pos="0 0 0" mass="0.2" diaginertia="1e-9 1e-9 1e-9"/>
         <geom class="visual" name="spindle_visual" mesh="spindle" material="steel"/>
       </body>
@@ -110,7 +110,7 @@
   </worldbody>
 
   <contact>
-    <!-- Frictionless, stiff: the pads' friction is applied in the loop. -->
+    <!-- Frictionless, stiff: the pads' friction is the slip tendons' dry friction. -->
     <pair name="pad_inner_disc" geom1="pad_inner_contact" geom2="disc_collision" condim="1" solref="-1e10 -2e5" solimp="0.9 0.9 0.001 0.5 2"/>
     <pair name="pad_outer_disc" geom1="pad_outer_contact" geom2="disc_collision" condim="1" solref="-1e10 -2e5" solimp="0.9 0.9 0.001 0.5 2"/>
     <pair name="roller_forward" geom1="roller" geom2="ramp_forward" condim="1" solref="-1e10 -2e5" solimp="0.9 0.9 0.001 0.5 2"/>
@@ -129,12 +129,16 @@
       <joint joint="nut_travel" coef="-1"/>
     </fixed>
     <!-- Slip coordinates of the pads along the disc's surface motion: their
-         velocity is (pad - disc surface) at each contact point, x at radius r_eff. -->
-    <fixed name="pad_inner_slip">
+         velocity is (pad - disc surface) at each contact point, x at radius r_eff.
+         Their frictionloss is each pad's Coulomb bound mu N, set every step by the
+         loop from the pad's own normal force (mu_s N while the pad sticks): MuJoCo's
+         solver holds any tangential force below it with no slip and saturates at it
+         while sliding, with its reaction on the disc. -->
+    <fixed name="pad_inner_slip" frictionloss="0" solreffriction="-1e10 -2e7" solimpfriction="0.99 0.99 0.001 0.5 2">
       <joint joint="wedge_x" coef="1"/>
       <joint joint="disc_rotation" coef="-0.14"/>
     </fixed>
-    <fixed name="pad_outer_slip">
+    <fixed name="pad_outer_slip" frictionloss="0" solreffriction="-1e10 -2e7" solimpfriction="0.99 0.99 0.001 0.5 2">
       <joint joint="disc_rotation" coef="-0.14"/>
     </fixed>
   </tendon>
@@ -142,15 +146,14 @@
   <actuator>
     <!-- Motor driven by terminal voltage (+-U_bat); the current is its activation. -->
     <dcmotor name="motor" joint="spindle_rotation" resistance="0.15" motorconst="0.03 0.03" inductance="0.0001 0" ctrlrange="-12 12"/>
-    <!-- Forces set every step by the loop (ewb_mj.mujoco_plant), in newtons and
-         newton-metres: the pads' Coulomb friction mu F_N tanh(v_slip / v_reg), acting
-         on the pad and, as its reaction, on the disc; the roller screw's efficiency loss. -->
-    <!-- The friction actuators are affine: force = ctrl + biasprm[2] v_slip_tendon. The loop
-         puts the Coulomb law's local slope into biasprm[2] so that the discrete
-         integrator treats it implicitly: no chatter near standstill. -->
-    <general name="pad_inner_friction" tendon="pad_inner_slip" gainprm="1" biastype="affine" biasprm="0 0 0"/>
-    <general name="pad_outer_friction" tendon="pad_outer_slip" gainprm="1" biastype="affine" biasprm="0 0 0"/>
+    <!-- Roller-screw efficiency: the spindle's frictionloss is the half-width of the
+         torque band [eta_b, 1 / eta_f] (L / 2 pi) F_ax in which the screw sticks; this
+         torque, set every step by the loop (ewb_mj.mujoco_plant), centres the band. -->
     <motor name="screw_loss" joint="spindle_rotation"/>
+    <!-- Forces along the pads' slip tendons, zero in the plant: the handle through which
+         the linearisation (ewb_mj.linearise) differentiates a change of the friction force. -->
+    <general name="pad_inner_friction" tendon="pad_inner_slip"/>
+    <general name="pad_outer_friction" tendon="pad_outer_slip"/>
     <!-- Roller bench: the drum's speed control holds the disc speed (rad/s). -->
     <velocity name="disc_speed" joint="disc_rotation" kv="1e5"/>
   </actuator>

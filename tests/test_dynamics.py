@@ -123,7 +123,7 @@ def test_braking_the_rig_to_standstill(params):
     # speed (the wedge relaxing as its self-energising pull disappears drags the
     # disc back by about 1 mm/s at r_eff), and at standstill without load torque
     # the friction vanishes.
-    assert speeds.min() * params.effective_radius_m > -2.0 * params.pad_slip_regularisation_m_s
+    assert speeds.min() * params.effective_radius_m > -2.0 * params.pad_stick_speed_m_s
     assert np.max(np.abs(friction[-500:])) < 0.01 * mu * np.mean(normals)
 
 

@@ -106,7 +106,12 @@ def test_forward_and_backward_are_mirror_images_at_mu0(forward_results, backward
     for f_n in (5e3, 20e3):
         fwd, bwd = forward_results[(0.0, f_n)], backward_results[(0.0, f_n)]
         assert bwd["wedge_position_m"] == pytest.approx(-fwd["wedge_position_m"], rel=1e-3)
-        assert bwd["caliper_deflection_m"] == pytest.approx(fwd["caliper_deflection_m"], rel=1e-6)
+        # The same caliper deflection per newton of clamp force. The rig lands each run
+        # within 5e-6 of the requested force (the screw sticks wherever the motor stops),
+        # so the deflections are compared at the forces each run reached.
+        assert bwd["caliper_deflection_m"] / bwd["clamp_force_n"] == pytest.approx(
+            fwd["caliper_deflection_m"] / fwd["clamp_force_n"], rel=1e-6)
+        assert bwd["clamp_force_n"] == pytest.approx(fwd["clamp_force_n"], rel=1e-5)
         # Backward the spindle pulls through the rod at about 2 alpha: |g| ~ cos(2 alpha).
         ratio = fwd["spindle_force_n"] / bwd["spindle_force_n"]
         assert 0.70 < ratio < 0.80
