@@ -185,6 +185,7 @@ class BatchMujocoPlant(BrakePlant):
                 values[i] = src
         self._tendon_frictionloss = self.batch.expand("tendon_frictionloss")
         self._dof_frictionloss = self.batch.expand("dof_frictionloss")
+        self._bias = self.batch.expand("actuator_biasprm")
 
         # --- indices --------------------------------------------------------------------
         self._disc_act = m.actuator("disc_speed").id
@@ -199,6 +200,7 @@ class BatchMujocoPlant(BrakePlant):
         self._screw = int(m.tendon("screw").id)
         self._slip_tendons = np.array([m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id])
         self._spindle_dof = int(m.joint("spindle_rotation").dofadr[0])
+        self._fric_act = np.array([m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id])
 
         # --- bound data -----------------------------------------------------------------
         bt = self.batch
@@ -207,6 +209,7 @@ class BatchMujocoPlant(BrakePlant):
         self._sensordata = bt.bind("sensordata")
         self._qfrc_constraint = bt.bind("qfrc_constraint")
         self._qfrc_applied = bt.bind("qfrc_applied")
+        self._actuator_force = bt.bind("actuator_force")
         self._ten_length, self._ten_velocity = bt.bind("ten_length"), bt.bind("ten_velocity")
         self._state = bt.state
         self._warning = bt.warning
@@ -256,10 +259,13 @@ class BatchMujocoPlant(BrakePlant):
             self._act[:, 0] = x[:, 4]
         self._tendon_frictionloss[:, self._slip_tendons] = 0.0
         self._dof_frictionloss[:, self._spindle_dof] = 0.0
+        self._bias[:, self._fric_act, 1:3] = 0.0
         bt.forward()
         self.time_s = 0.0
         self.pad_normal_n = np.zeros((self.batch_size, 2))
         self._normal_filtered = np.zeros((self.batch_size, 2))
+        self.pad_stuck = np.zeros((self.batch_size, 2), dtype=np.bool_)
+        self._pad_anchor = np.zeros((self.batch_size, 2))
         self.last_voltage_v = np.zeros(self.batch_size)
         self.diverged = np.zeros(self.batch_size, dtype=bool)
         self.diverged_time_s = np.full(self.batch_size, np.nan)
@@ -295,7 +301,8 @@ class BatchMujocoPlant(BrakePlant):
         alive = ~self.diverged  # frozen members are neither stepped nor given friction
         for _ in range(self.substeps):
             batch_friction_laws(self._ctrl, self._sensordata, self._ten_velocity, self._ten_length,
-                                self._tendon_frictionloss, self._dof_frictionloss, self._normal_filtered, self._index,
+                                self._tendon_frictionloss, self._dof_frictionloss, self._bias, self._normal_filtered,
+                                self.pad_stuck, self._pad_anchor, self._index,
                                 self._config, self.friction_coefficient, alive)
             self._step()
         self.pad_normal_n = self._sensordata[:, self._touch].copy()
@@ -401,9 +408,9 @@ class BatchMujocoPlant(BrakePlant):
 
     @property
     def brake_torque_nm(self) -> np.ndarray:
-        # As MujocoPlant: the pads' friction is the only constraint force with a moment
-        # about the disc's axis.
-        return -self._qfrc_constraint[:, self._disc_dof]
+        # As MujocoPlant (ewb_mj.native.pad_friction_torque_nm), per member.
+        return (-self._qfrc_constraint[:, self._disc_dof]
+                + self._r_eff * self._actuator_force[:, self._fric_act].sum(axis=1))
 
     @property
     def pad_friction_n(self) -> np.ndarray:

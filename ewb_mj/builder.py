@@ -52,13 +52,14 @@ MESH_NAMES = ("disc", "caliper", "ramp", "wedge", "pad_inner", "pad_outer", "spi
 # 40 kN for the 0.5 kg wedge, and is critically damped (2 sqrt(1e10) = 2e5).
 CONTACT_SOLREF = "-1e10 -2e5"
 CONTACT_SOLIMP = "0.9 0.9 0.001 0.5 2"
-# Dry friction (the pads' slip tendons, the spindle): MuJoCo's frictionloss rows,
-# solved implicitly with the contacts. A friction row has no position reference,
-# so only the damping counts: below the bound the row is a viscous law of slope
-# b / R (R = (1 - d) / d of the row's inverse effective mass), and with
-# b = 2e7 1/s, d = 0.99 a pad holding 8 kN on the 36 kg m^2 rig creeps at about
-# 1e-9 m/s (1e-7 rad in 2 s); the default soft rows (timeconst 0.02 s, d 0.9)
-# creep 1e6 times faster. Above the bound the row saturates: exact Coulomb.
+# Dry friction (the pads' slip tendons while sliding, the spindle): MuJoCo's
+# frictionloss rows, solved implicitly with the contacts; above the bound a row
+# saturates (exact Coulomb). Below it a row is soft: under the discrete integrator
+# its impedance is capped at mjMAXIMP = 0.9999, and it creeps at about
+# f (1 - 0.9999) A h whatever solref says (measured: the 0.5 kg wedge's pad at 91 %
+# of its bound 1.3e-4 m/s, the same for damping 2e7 and 2e9). That is why a stuck
+# pad holds on a shear spring instead (no creep), and why the spindle's row, with
+# its far larger effective inertia, creeps only 3e-4 rad/s at 12 V stall.
 FRICTION_SOLREF = "-1e10 -2e7"
 FRICTION_SOLIMP = "0.99 0.99 0.001 0.5 2"
 
@@ -309,10 +310,10 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     w("    </fixed>")
     w("    <!-- Slip coordinates of the pads along the disc's surface motion: their")
     w("         velocity is (pad - disc surface) at each contact point, x at radius r_eff.")
-    w("         Their frictionloss is each pad's Coulomb bound mu N, set every step by the")
-    w("         loop from the pad's own normal force (mu_s N while the pad sticks): MuJoCo's")
-    w("         solver holds any tangential force below it with no slip and saturates at it")
-    w("         while sliding, with its reaction on the disc. -->")
+    w("         While a pad slides, its frictionloss is its Coulomb bound mu N, set every step by")
+    w("         the loop from the pad's own normal force: MuJoCo's solver saturates at it, against")
+    w("         the slip, with the reaction on the disc. Once it stops it sticks on its shear")
+    w("         spring (pad_*_friction below) until the spring's force exceeds mu_s N. -->")
     fric = f'frictionloss="0" solreffriction="{FRICTION_SOLREF}" solimpfriction="{FRICTION_SOLIMP}"'
     w(f'    <fixed name="pad_inner_slip" {fric}>')
     w('      <joint joint="wedge_x" coef="1"/>')
@@ -334,10 +335,12 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     w("         torque band [eta_b, 1 / eta_f] (L / 2 pi) F_ax in which the screw sticks; this")
     w("         torque, set every step by the loop (ewb_mj.mujoco_plant), centres the band. -->")
     w('    <motor name="screw_loss" joint="spindle_rotation"/>')
-    w("    <!-- Forces along the pads' slip tendons, zero in the plant: the handle through which")
-    w("         the linearisation (ewb_mj.linearise) differentiates a change of the friction force. -->")
-    w('    <general name="pad_inner_friction" tendon="pad_inner_slip"/>')
-    w('    <general name="pad_outer_friction" tendon="pad_outer_slip"/>')
+    w("    <!-- A stuck pad's shear spring, anchored where the pad stuck: force = ctrl + biasprm[1]")
+    w("         length + biasprm[2] velocity along its slip tendon, set by the loop while the pad")
+    w("         sticks (zero while it slides). The discrete integrator treats the spring implicitly.")
+    w("         The linearisation (ewb_mj.linearise) differentiates a friction force through it. -->")
+    w('    <general name="pad_inner_friction" tendon="pad_inner_slip" gainprm="1" biastype="affine" biasprm="0 0 0"/>')
+    w('    <general name="pad_outer_friction" tendon="pad_outer_slip" gainprm="1" biastype="affine" biasprm="0 0 0"/>')
     w("    <!-- Roller bench: the drum's speed control holds the disc speed (rad/s). -->")
     kv = "1e5" if disc_mode == "bench" else "0"
     w(f'    <velocity name="disc_speed" joint="disc_rotation" kv="{kv}"/>')

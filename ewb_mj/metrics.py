@@ -129,6 +129,35 @@ def segment_errors(t_s: np.ndarray, force_n: np.ndarray, scenario: Scenario, end
     return out
 
 
+def standstill_metrics(series: dict[str, np.ndarray], scenario: Scenario) -> dict:
+    """What the standstill scenarios are judged by (``park``, ``park-unpowered``, ``stop-and-hold``).
+
+    ``disc_rotation_from_1s_rad``: |disc angle at the end - at 1.0 s| (creep or slip
+    under the load); ``clamp_force_end_n``; ``park-unpowered``: ``clamp_force_at_power_cut_n``
+    (the last row before the cut); ``stop-and-hold``: ``stopped_at_s`` (the disc first below
+    1e-3 rad/s) and ``standstill_hold_power_w`` (mean motor electrical power over the hold).
+    """
+    from .scenarios import HOLD_AFTER_STOP_S, T_POWER_CUT_S
+
+    t = np.asarray(series["t_s"], dtype=float)
+    angle = np.asarray(series["disc_angle_rad"], dtype=float)
+    force = np.asarray(series["clamp_force_n"], dtype=float)
+    out: dict = {"clamp_force_end_n": float(force[-1])}
+    i1 = int(np.searchsorted(t, 1.0))
+    out["disc_rotation_from_1s_rad"] = float(abs(angle[-1] - angle[i1])) if i1 < t.size else math.nan
+    if scenario.name == "park-unpowered":
+        cut = int(np.searchsorted(t, T_POWER_CUT_S)) - 1
+        out["clamp_force_at_power_cut_n"] = float(force[cut]) if 0 <= cut < t.size else math.nan
+    if scenario.name == "stop-and-hold":
+        speed = np.abs(np.asarray(series["disc_speed_rad_s"], dtype=float))
+        stopped = np.flatnonzero(speed < 1e-3)
+        out["stopped_at_s"] = float(t[stopped[0]]) if stopped.size else math.nan
+        start = t[-1] - HOLD_AFTER_STOP_S
+        out["standstill_hold_power_w"] = hold_power_w(t, np.asarray(series["motor_power_w"], dtype=float), start,
+                                                      float(t[-1]))
+    return out
+
+
 def summarize(series: dict[str, np.ndarray], scenario: Scenario, supply_voltage_v: float = 12.0) -> dict:
     """All metrics of one simulation's series (shape (T,) each) for its scenario."""
     t = np.asarray(series["t_s"], dtype=float)
@@ -160,6 +189,8 @@ def summarize(series: dict[str, np.ndarray], scenario: Scenario, supply_voltage_
         out["ramp_rms_error_n"] = rms
         out["ramp_rms_error_pct"] = pct
     out["segments"] = segment_errors(t, force, scenario, end)
+    if scenario.needs_standstill_friction and t.size:
+        out.update(standstill_metrics(series, scenario))
     flag = np.asarray(series["diagnosis_flag"]).astype(bool)
     out["diagnosis_raised"] = bool(np.any(flag))
     out["diagnosis_time_s"] = float(t[np.argmax(flag)]) if np.any(flag) else math.nan

@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 
 from .builder import caliper_mjcf
-from .native import advance_caliper, pad_friction_forces_n, plant_config, plant_index
+from .native import advance_caliper, pad_friction_forces_n, pad_friction_torque_nm, plant_config, plant_index
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement
 
@@ -172,6 +172,7 @@ class MujocoPlant(BrakePlant):
         self._touch = (m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0])
         self._screw = m.tendon("screw").id
         self._slip_tendons = [m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id]
+        self._fric_act = (m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id)
         self._spindle_dof = m.joint("spindle_rotation").dofadr[0]
         self.pad_normal_n = np.zeros((self.batch_size, 2))
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
@@ -182,7 +183,8 @@ class MujocoPlant(BrakePlant):
         # Views of each simulation's arrays for the compiled step (they stay valid: MuJoCo
         # never reallocates them).
         self._views = [(mb._address, d._address, d.ctrl, d.sensordata, d.ten_velocity, d.ten_length,
-                        mb.tendon_frictionloss, mb.dof_frictionloss) for mb, d in zip(self.models, self.data)]
+                        mb.tendon_frictionloss, mb.dof_frictionloss, mb.actuator_biasprm)
+                       for mb, d in zip(self.models, self.data)]
         self.reset()
 
     # --- interface --------------------------------------------------------------------
@@ -204,6 +206,7 @@ class MujocoPlant(BrakePlant):
         for mb, d in zip(self.models, self.data):
             mb.tendon_frictionloss[self._slip_tendons] = 0.0
             mb.dof_frictionloss[self._spindle_dof] = 0.0
+            mb.actuator_biasprm[list(self._fric_act), 1:3] = 0.0
             mujoco.mj_forward(mb, d)
         self.time_s = 0.0
         self._steps = 0
@@ -211,6 +214,9 @@ class MujocoPlant(BrakePlant):
         self.pad_normal_n[:] = 0.0
         self.load_torque_nm = np.zeros(self.batch_size)
         self._normal_filtered = np.zeros((self.batch_size, 2))
+        #: Whether each pad sticks (on its shear spring), and the spring's anchor, m.
+        self.pad_stuck = np.zeros((self.batch_size, 2), dtype=np.bool_)
+        self._pad_anchor = np.zeros((self.batch_size, 2))
         self.last_voltage_v = np.zeros(self.batch_size)
         return self.measure()
 
@@ -239,8 +245,8 @@ class MujocoPlant(BrakePlant):
         # The per-step work is compiled (ewb_mj.native.advance_caliper): the lagged
         # normal forces, the pads' and the screw's dry-friction bounds, mj_step.
         for b, views in enumerate(self._views):
-            advance_caliper(*views, self._normal_filtered[b], self._index, self._config,
-                            float(motor_voltage_v[b]), float(self.friction_coefficient[b]))
+            advance_caliper(*views, self._normal_filtered[b], self.pad_stuck[b], self._pad_anchor[b], self._index,
+                            self._config, float(motor_voltage_v[b]), float(self.friction_coefficient[b]))
             d = self.data[b]
             self.pad_normal_n[b] = (d.sensordata[self._touch[0]], d.sensordata[self._touch[1]])
         self._steps += 1
@@ -326,9 +332,10 @@ class MujocoPlant(BrakePlant):
     @property
     def brake_torque_nm(self) -> np.ndarray:
         # Torque of the pads' friction on the disc, positive when it brakes a
-        # forward-turning disc: the only constraint force with a moment about the
-        # disc's axis (the pads' normal forces are parallel to it).
-        return np.array([-d.qfrc_constraint[self._disc_dof] for d in self.data])
+        # forward-turning disc (ewb_mj.native.pad_friction_torque_nm).
+        r = self.params.effective_radius_m
+        return np.array([pad_friction_torque_nm(d.qfrc_constraint, d.actuator_force, self._index, r)
+                         for d in self.data])
 
     @property
     def disc_speed_rad_s(self) -> np.ndarray:

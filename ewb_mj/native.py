@@ -25,7 +25,7 @@ from numba.core import types
 
 __all__ = ["MJ_STEP", "PLANT_INDEX", "PLANT_CONFIG", "plant_index", "plant_config", "advance_caliper",
            "friction_laws", "batch_friction_laws", "sensor_readings", "SENSOR_CONFIG", "interp_scalar",
-           "screw_band", "pad_friction_forces_n"]
+           "screw_band", "pad_friction_forces_n", "pad_friction_torque_nm"]
 
 
 def _load_mj_step():
@@ -49,10 +49,12 @@ MJ_STEP = _load_mj_step()
 
 #: Layout of the integer array ``index`` of :func:`advance_caliper` (addresses in the model).
 PLANT_INDEX = ("touch_inner", "touch_outer", "slip_inner", "slip_outer", "screw_tendon", "screw_band_actuator",
-               "motor_actuator", "spindle_dof", "disc_dof", "substeps", "use_efficiency")
+               "motor_actuator", "spindle_dof", "disc_dof", "substeps", "use_efficiency", "shear_inner",
+               "shear_outer")
 #: Layout of the float array ``config`` of :func:`advance_caliper`.
 PLANT_CONFIG = ("lag", "pad_stick_speed_m_s", "static_friction_ratio", "axial_stiffness_n_per_m",
-                "axial_damping_n_s_per_m", "screw_ratio_m_per_rad", "screw_band_half_width", "screw_band_offset")
+                "axial_damping_n_s_per_m", "screw_ratio_m_per_rad", "screw_band_half_width", "screw_band_offset",
+                "pad_shear_stiffness_n_per_m", "pad_shear_damping_n_s_per_m")
 
 
 def plant_index(model: mujoco.MjModel, params, substeps: int) -> np.ndarray:
@@ -63,7 +65,8 @@ def plant_index(model: mujoco.MjModel, params, substeps: int) -> np.ndarray:
                      m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id,
                      m.tendon("screw").id, m.actuator("screw_loss").id, m.actuator("motor").id,
                      m.joint("spindle_rotation").dofadr[0], m.joint("disc_rotation").dofadr[0], substeps,
-                     int(params.screw_model == "efficiency")], dtype=np.int64)
+                     int(params.screw_model == "efficiency"), m.actuator("pad_inner_friction").id,
+                     m.actuator("pad_outer_friction").id], dtype=np.int64)
 
 
 def screw_band(params) -> tuple[float, float]:
@@ -97,7 +100,8 @@ def plant_config(model: mujoco.MjModel, params) -> np.ndarray:
     half_width, offset = screw_band(p)
     return np.array([min(1.0, model.opt.timestep / p.pad_friction_lag_s), p.pad_stick_speed_m_s,
                      p.static_friction_ratio, model.tendon_stiffness[screw], model.tendon_damping[screw],
-                     p.screw_ratio_m_per_rad, half_width, offset])
+                     p.screw_ratio_m_per_rad, half_width, offset, p.pad_shear_stiffness_n_per_m,
+                     p.pad_shear_damping_n_s_per_m])
 
 
 #: Layout of the float array ``config`` of :func:`sensor_readings`.
@@ -106,22 +110,47 @@ SENSOR_CONFIG = ("force_sensor_noise_std_n", "current_sensor_noise_std_a", "forc
 
 
 @numba.njit(cache=True, inline="always")
-def friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss,
-                  normal_filtered_n, index, config, mu):  # pragma: no cover
-    """The dry-friction bounds of one simulation for its next physics step: each pad's
-    Coulomb bound on its slip tendon and the roller screw's stick band on the spindle
-    (the arrays are that simulation's; see :func:`advance_caliper`). MuJoCo's solver
-    then finds the friction forces (stick below the bound, the bound while sliding)."""
+def friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss, biasprm,
+                  normal_filtered_n, pad_stuck, pad_anchor_m, index, config, mu):  # pragma: no cover
+    """The friction of one simulation for its next physics step (the arrays are that
+    simulation's; see :func:`advance_caliper`).
+
+    Each pad is either *sliding*: its slip tendon's dry-friction bound is ``mu N``
+    (MuJoCo's solver then applies the bound against the slip), or *stuck*: it holds
+    on its shear spring, ``k (anchor - s) - c v`` along the slip tendon, anchored where
+    it stuck (no creep). A sliding pad sticks once its slip speed falls below
+    ``pad_stick_speed_m_s``, its spring starting at the sliding friction force; a stuck
+    pad slips once the spring's force exceeds the static bound ``mu_s N``. The roller
+    screw's stick band is the spindle's dry friction (:func:`screw_band`).
+    """
     lag, v_stick, ratio_s = config[0], config[1], config[2]
     k_ax, d_ax, ratio, half_width, offset = config[3], config[4], config[5], config[6], config[7]
+    k_sh, c_sh = config[8], config[9]
     # First-order lag of the normal force that sets the bound (see plant_config).
     normal_filtered_n[0] += lag * (sensordata[index[0]] - normal_filtered_n[0])
     normal_filtered_n[1] += lag * (sensordata[index[1]] - normal_filtered_n[1])
     for k in range(2):
-        tendon = index[2 + k]
-        # Pad Coulomb law: static coefficient mu_s = ratio mu while the pad sticks.
-        coefficient = mu * ratio_s if abs(ten_velocity[tendon]) < v_stick else mu
-        tendon_frictionloss[tendon] = coefficient * max(normal_filtered_n[k], 0.0)
+        tendon, act = index[2 + k], index[11 + k]
+        normal = max(normal_filtered_n[k], 0.0)
+        kinetic = mu * normal
+        s, v = ten_length[tendon], ten_velocity[tendon]
+        if pad_stuck[k]:
+            if abs(k_sh * (pad_anchor_m[k] - s) - c_sh * v) > ratio_s * kinetic:
+                pad_stuck[k] = False  # the static bound is exceeded: it slips
+        elif abs(v) < v_stick and kinetic > 0.0:
+            pad_stuck[k] = True
+            # The spring takes over the sliding friction force, -mu N sign(v).
+            pad_anchor_m[k] = s - (kinetic / k_sh) * (1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0))
+        if pad_stuck[k]:
+            tendon_frictionloss[tendon] = 0.0
+            biasprm[act, 1] = -k_sh
+            biasprm[act, 2] = -c_sh
+            ctrl[act] = k_sh * pad_anchor_m[k]
+        else:
+            tendon_frictionloss[tendon] = kinetic
+            biasprm[act, 1] = 0.0
+            biasprm[act, 2] = 0.0
+            ctrl[act] = 0.0
     if index[10]:
         screw = index[4]
         load_torque = ratio * (k_ax * ten_length[screw] + d_ax * ten_velocity[screw])
@@ -131,49 +160,61 @@ def friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionlos
 
 @numba.njit(cache=True, inline="always")
 def advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss,
-                    dof_frictionloss, normal_filtered_n, index, config, motor_voltage_v, mu):  # pragma: no cover
-    """One control period of one caliper simulation: per physics step, the dry-friction
-    bounds of the pads and the screw (:func:`friction_laws`), then ``mj_step``.
+                    dof_frictionloss, biasprm, normal_filtered_n, pad_stuck, pad_anchor_m, index, config,
+                    motor_voltage_v, mu):  # pragma: no cover
+    """One control period of one caliper simulation: per physics step, the friction of the
+    pads and the screw (:func:`friction_laws`), then ``mj_step``.
 
     Parameters
     ----------
     model_ptr, data_ptr : ``mjModel`` / ``mjData`` addresses (``_address``).
     ctrl, sensordata, ten_velocity, ten_length : the data's arrays (views).
-    tendon_frictionloss, dof_frictionloss : the model's arrays (views; the bounds are written there).
+    tendon_frictionloss, dof_frictionloss, biasprm : the model's arrays (views; written).
     normal_filtered_n : (2,) lagged pad normal forces, N (state, updated in place).
+    pad_stuck, pad_anchor_m : (2,) whether each pad sticks, and its spring's anchor
+        (slip-tendon length), m (state, updated in place).
     index, config : :data:`PLANT_INDEX` / :data:`PLANT_CONFIG` layouts.
     motor_voltage_v : motor terminal voltage, V.
     mu : kinetic pad/disc friction coefficient.
     """
     ctrl[index[6]] = motor_voltage_v
     for _ in range(index[9]):
-        friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss,
-                      normal_filtered_n, index, config, mu)
+        friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss, biasprm,
+                      normal_filtered_n, pad_stuck, pad_anchor_m, index, config, mu)
         MJ_STEP(model_ptr, data_ptr)
 
 
 @numba.njit(cache=True)
-def batch_friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss,
-                        normal_filtered_n, index, config, mu, alive):  # pragma: no cover
+def batch_friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss, biasprm,
+                        normal_filtered_n, pad_stuck, pad_anchor_m, index, config, mu, alive):  # pragma: no cover
     """:func:`friction_laws` for every simulation of a ``mujoco.batch`` whose ``alive`` is set
     (arrays with a leading batch axis; ``config``: one :data:`PLANT_CONFIG` row per member)."""
     for b in range(ctrl.shape[0]):
         if alive[b]:
             friction_laws(ctrl[b], sensordata[b], ten_velocity[b], ten_length[b], tendon_frictionloss[b],
-                          dof_frictionloss[b], normal_filtered_n[b], index, config[b], mu[b])
+                          dof_frictionloss[b], biasprm[b], normal_filtered_n[b], pad_stuck[b], pad_anchor_m[b],
+                          index, config[b], mu[b])
+
+
+@numba.njit(cache=True, inline="always")
+def pad_friction_torque_nm(qfrc_constraint, actuator_force, index, radius_m):  # pragma: no cover
+    """The pads' friction torque on the disc, N m (positive brakes a forward disc): the
+    sliding pads' dry-friction rows (the only constraint force with a moment about the
+    disc's axis: the pads' normal forces are parallel to it) and the stuck pads' springs."""
+    return -qfrc_constraint[index[8]] + radius_m * (actuator_force[index[11]] + actuator_force[index[12]])
 
 
 def pad_friction_forces_n(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
-    """The pads' friction forces (inner, outer) along their slip tendons, N, from the solver's
-    dry-friction rows (0 for a pad without a row: no normal force). Positive brakes a
-    forward-turning disc."""
-    out = np.zeros(2)
+    """The pads' friction forces (inner, outer) along their slip tendons, N: a sliding pad's
+    dry-friction row plus a stuck pad's shear spring. Positive brakes a forward-turning disc."""
+    out = np.array([data.actuator_force[model.actuator("pad_inner_friction").id],
+                    data.actuator_force[model.actuator("pad_outer_friction").id]])
     tendons = (model.tendon("pad_inner_slip").id, model.tendon("pad_outer_slip").id)
     rows = np.flatnonzero(data.efc_type == mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
     for r in rows:
         tendon = int(data.efc_id[r])
         if tendon in tendons:
-            out[tendons.index(tendon)] = data.efc_force[r]
+            out[tendons.index(tendon)] += data.efc_force[r]
     return out
 
 

@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .native import advance_caliper, sensor_readings
+from .native import advance_caliper, pad_friction_torque_nm, sensor_readings
 
 __all__ = ["NativeParts", "native_eligible", "run_native", "NATIVE_COLUMNS", "measurement_arrays"]
 
@@ -86,13 +86,14 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
     done, next row, status, last voltage)``; status 1: diverged in the last step done.
     """
     (dt, trajectory_n, diagnosis_flag, demand_n, mu_steps, disc_steps, disc_actuator, load_steps, plant_views,
-     normal_filtered_n, pad_normal_n, index, config, voltage_limit_v, qpos, qvel, act, qfrc_constraint, qfrc_applied,
-     warning_number, warnings_seen, state_index, caliper, noise, sensor_config, reading, record, row0, record_every,
-     power_config) = run
-    model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, ten_frictionloss, dof_frictionloss = plant_views
+     normal_filtered_n, pad_stuck, pad_anchor_m, pad_normal_n, index, config, voltage_limit_v, qpos, qvel, act,
+     qfrc_constraint, qfrc_applied, actuator_force, warning_number, warnings_seen, state_index, caliper, noise,
+     sensor_config, reading, record, row0, record_every, power_config) = run
+    (model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, ten_frictionloss, dof_frictionloss,
+     biasprm) = plant_views
     wedge_q, spindle_q, bridge_q = state_index[0], state_index[1], state_index[2]
     spindle_v, disc_v, disc_q = state_index[4], state_index[5], state_index[6]
-    supply_v, quiescent_a = power_config[0], power_config[1]
+    supply_v, quiescent_a, radius_m = power_config[0], power_config[1], power_config[2]
     force_r, angle_r, current_r, direction_r = reading[0, 0:1], reading[1, 0:1], reading[2, 0:1], reading[3, 0:1]
     voltage = np.zeros(1)
     current_demand = np.zeros(1)
@@ -110,7 +111,7 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
         controller_step(k, k * dt, arrays, demand, force_r, angle_r, current_r, direction_r, voltage, current_demand)
         u = min(max(voltage[0], -voltage_limit_v), voltage_limit_v)
         advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, ten_frictionloss,
-                        dof_frictionloss, normal_filtered_n, index, config, u, mu)
+                        dof_frictionloss, biasprm, normal_filtered_n, pad_stuck, pad_anchor_m, index, config, u, mu)
         pad_normal_n[0] = sensordata[index[0]]
         pad_normal_n[1] = sensordata[index[1]]
         # MuJoCo resets the data on a bad acceleration and only counts a warning.
@@ -134,7 +135,7 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
             r[0], r[1], r[2], r[3] = true_force[0], force_r[0], qpos[spindle_q], angle_r[0]
             r[4], r[5], r[6], r[7] = qvel[spindle_v], act[0], current_demand[0], u
             r[8], r[9], r[10] = power, power / supply_v + quiescent_a, qpos[wedge_q]
-            r[11] = -qfrc_constraint[disc_v]  # the pads' friction torque (see MujocoPlant.brake_torque_nm)
+            r[11] = pad_friction_torque_nm(qfrc_constraint, actuator_force, index, radius_m)
             r[12], r[13] = qvel[disc_v], direction_r[0]
             r[14], r[15], r[16] = demand[0], trajectory_n[0], 1.0 if diagnosis_flag[0] else 0.0
             r[17], r[18], r[19] = mu, qpos[disc_q], load_steps[k]
@@ -180,7 +181,7 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     linear = p.caliper_stiffness_law == "linear"
     caliper = np.array([0.0 if linear else 1.0, p.caliper_stiffness_n_per_m, p.caliper_k1_n_per_m,
                         p.caliper_k3_n_per_m3])
-    power_config = np.array([p.supply_voltage_v, p.quiescent_current_a])
+    power_config = np.array([p.supply_voltage_v, p.quiescent_current_a, p.effective_radius_m])
     times = np.arange(n_steps) * dt
     if scenario.batch_mu is not None:
         mu_steps = np.full(n_steps, float(scenario.batch_mu[0]))
@@ -201,8 +202,9 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
         # Python takes over at the plant's full divergence checks only.
         count = min(n_steps, (k // check_every + 1) * check_every) - k
         run = (dt, parts.trajectory_n, parts.diagnosis_flag, demand, mu_steps, disc_steps, disc_actuator, load_steps,
-               plant._views[0], plant._normal_filtered[0], plant.pad_normal_n[0], plant._index, plant._config, limit,
-               d.qpos, d.qvel, d.act, d.qfrc_constraint, d.qfrc_applied, d.warning.number, plant._warnings_seen[0],
+               plant._views[0], plant._normal_filtered[0], plant.pad_stuck[0], plant._pad_anchor[0],
+               plant.pad_normal_n[0], plant._index, plant._config, limit, d.qpos, d.qvel, d.act, d.qfrc_constraint,
+               d.qfrc_applied, d.actuator_force, d.warning.number, plant._warnings_seen[0],
                state_index, caliper, plant.sensors.draw_noise(count), plant.sensors.config, reading, record, row,
                record_every, power_config)
         done, row, status, u = parts.closed_loop(k, count, parts.arrays, run)

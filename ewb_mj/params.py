@@ -81,7 +81,10 @@ class BrakeParameters:
     pad_friction_lag_s: float = _f(5e-4, "time constant of the pad normal force seen by the friction law")
     static_friction_ratio: float = _f(1.0, "mu_s / mu: static over kinetic pad friction (in [1, 2])")
     pad_stick_speed_m_s: float = _f(
-        1.0e-4, "slip speed below which a pad counts as sticking and its static bound mu_s N applies")
+        3.0e-4, "slip speed below which a sliding pad sticks (its static bound mu_s N then applies)")
+    pad_shear_stiffness_n_per_m: float = _f(
+        1.0e8, "tangential (shear) stiffness of a stuck pad: friction material and backing plate (assumed)")
+    pad_shear_damping_n_s_per_m: float = _f(2.0e5, "tangential damping of a stuck pad (assumed)")
     # --- sensors -----------------------------------------------------------------
     force_sensor_range_n: float = _f(90e3, "clamp-force sensor range (Hall sensor on the caliper deflection)")
     force_sensor_bits: int = field(default=10, metadata={"doc": "clamp-force sensor resolution, bits",

@@ -130,10 +130,10 @@
     </fixed>
     <!-- Slip coordinates of the pads along the disc's surface motion: their
          velocity is (pad - disc surface) at each contact point, x at radius r_eff.
-         Their frictionloss is each pad's Coulomb bound mu N, set every step by the
-         loop from the pad's own normal force (mu_s N while the pad sticks): MuJoCo's
-         solver holds any tangential force below it with no slip and saturates at it
-         while sliding, with its reaction on the disc. -->
+         While a pad slides, its frictionloss is its Coulomb bound mu N, set every step by
+         the loop from the pad's own normal force: MuJoCo's solver saturates at it, against
+         the slip, with the reaction on the disc. Once it stops it sticks on its shear
+         spring (pad_*_friction below) until the spring's force exceeds mu_s N. -->
     <fixed name="pad_inner_slip" frictionloss="0" solreffriction="-1e10 -2e7" solimpfriction="0.99 0.99 0.001 0.5 2">
       <joint joint="wedge_x" coef="1"/>
       <joint joint="disc_rotation" coef="-0.14"/>
@@ -150,10 +150,12 @@
          torque band [eta_b, 1 / eta_f] (L / 2 pi) F_ax in which the screw sticks; this
          torque, set every step by the loop (ewb_mj.mujoco_plant), centres the band. -->
     <motor name="screw_loss" joint="spindle_rotation"/>
-    <!-- Forces along the pads' slip tendons, zero in the plant: the handle through which
-         the linearisation (ewb_mj.linearise) differentiates a change of the friction force. -->
-    <general name="pad_inner_friction" tendon="pad_inner_slip"/>
-    <general name="pad_outer_friction" tendon="pad_outer_slip"/>
+    <!-- A stuck pad's shear spring, anchored where the pad stuck: force = ctrl + biasprm[1]
+         length + biasprm[2] velocity along its slip tendon, set by the loop while the pad
+         sticks (zero while it slides). The discrete integrator treats the spring implicitly.
+         The linearisation (ewb_mj.linearise) differentiates a friction force through it. -->
+    <general name="pad_inner_friction" tendon="pad_inner_slip" gainprm="1" biastype="affine" biasprm="0 0 0"/>
+    <general name="pad_outer_friction" tendon="pad_outer_slip" gainprm="1" biastype="affine" biasprm="0 0 0"/>
     <!-- Roller bench: the drum's speed control holds the disc speed (rad/s). -->
     <velocity name="disc_speed" joint="disc_rotation" kv="1e5"/>
   </actuator>

@@ -33,7 +33,7 @@ from ..faults import assess_faults
 from ..metrics import summarize, timeseries_csv
 from ..mujoco_plant import SimulationDiverged
 from ..runner import COLUMNS, PLANT_KINDS, batch_member, make_plant, run_closed_loop
-from ..scenarios import DIRECTIONS, SCENARIO_NAMES, Scenario, build_scenario
+from ..scenarios import DIRECTIONS, SCENARIO_NAMES, STANDSTILL_SCENARIO_NAMES, Scenario, build_scenario
 from .common import (
     UsageError,
     add_params_options,
@@ -74,6 +74,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="force-demand profile replacing the scenario's: CSV with header t_s,demand_n")
     p.add_argument("--model", metavar="FILE.xml", type=Path, default=None,
                    help="simulate this MJCF caliper model instead of the one built from the parameters (mujoco plant)")
+    p.add_argument("--voltage", type=finite_float, default=None,
+                   help="open-loop controller: the constant motor terminal voltage, V, in [-U_bat, +U_bat]")
+    p.add_argument("--load-torque", type=finite_float, default=None, metavar="N_M",
+                   help="park, park-unpowered: load torque on the stopped disc from 0.6 s, N m (default 1000; "
+                        "its sign follows --direction)")
     p.add_argument("--fail-safe", action="store_true",
                    help="power-loss: model the fail-safe release (same as --scenario power-loss-failsafe)")
     add_params_options(p)
@@ -103,6 +108,14 @@ def check_arguments(args: argparse.Namespace, force_range_n: float) -> None:
         raise UsageError("--demand and --demand-file: give one of them")
     if getattr(args, "model", None) is not None and args.plant != "mujoco":
         raise UsageError("--model: needs --plant mujoco")
+    voltage = getattr(args, "voltage", None)
+    if voltage is not None and args.controller != "open-loop":
+        raise UsageError(f"--voltage: only for --controller open-loop, not {args.controller!r}")
+    if getattr(args, "load_torque", None) is not None and args.scenario not in ("park", "park-unpowered"):
+        raise UsageError(f"--load-torque: only for the park scenarios, not {args.scenario!r}")
+    if args.scenario in STANDSTILL_SCENARIO_NAMES and args.plant != "mujoco":
+        raise UsageError(f"--scenario {args.scenario}: the reduced model has no standstill friction (no stick at the "
+                         "pads or the screw); use --plant mujoco")
     if getattr(args, "fail_safe", False) and not args.scenario.startswith("power-loss"):
         raise UsageError(f"--fail-safe: only for the power-loss scenario, not {args.scenario!r}")
     if getattr(args, "spawn", False):
@@ -161,11 +174,15 @@ def simulate(params, scenario: Scenario, controller_name: str, plant_kind: str, 
     return series, _output(params, scenario, controller_name, plant_kind, seed, series, None)
 
 
-def build_controller(controller_name: str, params, scenario: Scenario):
-    """The controller of a run, with the scenario's controller options (e.g. a halved current limit)."""
+def build_controller(controller_name: str, params, scenario: Scenario, voltage_v: float | None = None):
+    """The controller of a run, with the scenario's controller options (e.g. a halved current limit);
+    ``voltage_v``: the open-loop controller's voltage, V."""
     from controllers import make_controller
 
-    return make_controller(controller_name, params, **dict(scenario.controller_options))
+    options = dict(scenario.controller_options)
+    if voltage_v is not None:
+        options["voltage_v"] = voltage_v
+    return make_controller(controller_name, params, **options)
 
 
 def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, seed: int, series: dict,
@@ -222,7 +239,8 @@ def _prepare(args: argparse.Namespace):
     check_arguments(args, params.force_sensor_range_n)
     try:
         scenario = build_scenario(args.scenario, params, mu=args.mu, direction=args.direction,
-                                  demand_n=args.demand, duration_s=args.duration, fail_safe=args.fail_safe)
+                                  demand_n=args.demand, duration_s=args.duration, fail_safe=args.fail_safe,
+                                  load_torque_nm=getattr(args, "load_torque", None))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.demand_file is not None:
@@ -235,7 +253,7 @@ def _prepare(args: argparse.Namespace):
             raise UsageError(f"--demand-file {args.demand_file}: the profile lasts {scenario.duration_s:g} s; "
                              "at most 60 s (or give --duration)")
     try:
-        controller = build_controller(args.controller, params, scenario)
+        controller = build_controller(args.controller, params, scenario, getattr(args, "voltage", None))
     except (ImportError, AttributeError) as exc:
         raise UsageError(f"--controller {args.controller}: not available ({exc})") from None
     except (ValueError, ArithmeticError) as exc:
