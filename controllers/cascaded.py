@@ -267,7 +267,7 @@ def cascaded_force_loop(t_s, inner, demand_n, wheel_direction):  # pragma: no co
         # step toward the next sample enters only as the rate feed-forward.
         traj = tg_traj[b]
         tg_diagnose_member(tg, b, t_s, traj, force)
-        tg_update_member(tg, b, t_s, demand_n[b], sigma)
+        tg_update_member(tg, b, t_s, demand_n[b], sigma, measured == 0)
         trajectory_log[b] = traj
         flagged = tg_flag[b]
         flag_log[b] = flagged

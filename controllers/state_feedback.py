@@ -325,7 +325,7 @@ def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a,
         w = wheel_direction[b]
         if w != 0:
             rows[_SIGN, b] = np.sign(w)
-        tg_update_member(tg, b, t_s, demand_n[b], rows[_SIGN, b])
+        tg_update_member(tg, b, t_s, demand_n[b], rows[_SIGN, b], w == 0)
         target = tg[0][b]
         # Comfort shaping: a critically damped second-order reference model, the last
         # stage of the trajectory generator: the loop follows it, so it is what is

@@ -35,6 +35,14 @@ Two checks, each latching ``diagnosis_flag`` with the time it first rose:
   for ``frozen_time_s`` (at least 20 samples) while the force is inside the sensor's range
   (not clipped at 0 or at full scale) is a stuck sensor.
 
+At standstill (the wheel-speed sensor reads 0) the pads' static friction opposes
+the wedge's travel instead of pulling it in, by a mu_s the controller does not
+know: the motor may stall well below the demand (16.8 kN forward at mu_s = 0.4,
+:func:`ewb_mj.reduced.standstill_approach_limit_force_n`), which is the
+actuator's limit, not a fault. The tracking check then compares the force only
+up to what the motor brings up at mu_s = 1, the top of the design range (9.4 kN
+forward, 7.1 kN backward, nominal parameters).
+
 A change of the wheel's direction moves the wedge to the other flank through
 the released position, so the TG restarts from zero and the tracking check is
 blanked for ``reversal_blanking_s``.
@@ -49,7 +57,7 @@ import numpy as np
 
 from ewb_mj.native import interp_scalar
 from ewb_mj.params import BrakeParameters
-from ewb_mj.reduced import max_holdable_force_n, static_operating_point
+from ewb_mj.reduced import max_holdable_force_n, standstill_approach_limit_force_n, static_operating_point
 
 __all__ = ["TrajectoryGenerator", "TG_MODES", "motor_travel_table", "DIAGNOSIS_CAUSES", "tg_update", "tg_diagnose"]
 
@@ -78,15 +86,17 @@ DIAGNOSIS_CAUSES = ("", "tracking", "frozen")
 TG_CONFIG = ("sample_time_s", "speed_fraction", "acceleration_fraction", "usable_motor_speed_rad_s",
              "peak_motor_acceleration_rad_s2", "force_cap_n", "reversal_blanking_s", "diagnosis_threshold_n",
              "diagnosis_relative", "diagnosis_persistence_s", "frozen_samples", "force_lsb_n",
-             "force_sensor_range_n")
+             "force_sensor_range_n", "standstill_check_forward_n", "standstill_check_backward_n")
 
 
 @numba.njit(cache=True, inline="always")
-def tg_update_member(tg, b, t_s, demand_n, direction_sign):  # pragma: no cover
-    """Advance member ``b``'s trajectory by one sample toward the demand.
+def tg_update_member(tg, b, t_s, demand_n, direction_sign, standstill=False):  # pragma: no cover
+    """Advance member ``b``'s trajectory by one sample toward the demand (``standstill``: the
+    wheel-speed sensor reads 0, which the diagnosis takes into account).
 
     ``tg``: :attr:`TrajectoryGenerator.arrays` (updated in place)."""
     traj, rate, accel, cfg, grid = tg[0], tg[1], tg[2], tg[11], tg[12]
+    tg[15][b] = 1.0 if standstill else 0.0
     sign_now, exceeded_s, blank_until_s = tg[9], tg[6], tg[10]
     dt = cfg[0]
     sign = -1.0 if direction_sign < 0 else 1.0
@@ -123,7 +133,13 @@ def tg_diagnose_member(tg, b, t_s, reference_n, measured_n):  # pragma: no cover
     flag, time_s, cause, exceeded_s, frozen_count, last, cfg = tg[3], tg[4], tg[5], tg[6], tg[7], tg[8], tg[11]
     dt = cfg[0]
     tolerance = cfg[7] + cfg[8] * reference_n
-    exceeded = t_s >= tg[10][b] and abs(reference_n - measured_n) > tolerance
+    deviation = abs(reference_n - measured_n)
+    if tg[15][b] != 0.0 and measured_n < reference_n:
+        # At standstill the pads' static friction opposes the apply by an unknown mu_s:
+        # a force short of the trajectory is a fault only below what the motor brings up
+        # at the largest design mu_s.
+        deviation = max(min(reference_n, cfg[13] if tg[9][b] >= 0 else cfg[14]) - measured_n, 0.0)
+    exceeded = t_s >= tg[10][b] and deviation > tolerance
     exceeded_s[b] = exceeded_s[b] + dt if exceeded else 0.0
     tracking = exceeded_s[b] >= cfg[9] - 0.5 * dt
     frozen = False
@@ -140,10 +156,10 @@ def tg_diagnose_member(tg, b, t_s, reference_n, measured_n):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def tg_update(tg, t_s, demand_n, direction_sign):  # pragma: no cover
+def tg_update(tg, t_s, demand_n, direction_sign, standstill):  # pragma: no cover
     """:func:`tg_update_member` for every member of the batch."""
     for b in range(demand_n.shape[0]):
-        tg_update_member(tg, b, t_s, demand_n[b], direction_sign[b])
+        tg_update_member(tg, b, t_s, demand_n[b], direction_sign[b], standstill[b])
 
 
 @numba.njit(cache=True)
@@ -217,6 +233,10 @@ class TrajectoryGenerator:
         #: Usable motor speed: the no-load speed less the resistive drop of a quarter
         #: of the current limit, rad/s.
         self.usable_motor_speed_rad_s = (p.supply_voltage_v - r * 0.25 * self.current_limit_a) / k
+        #: At standstill the tracking check compares the force only up to what the 12 V motor
+        #: brings up against the pads' static friction at mu_s = 1 (the design range's top),
+        #: (forward, backward), N: beyond it a force that lags may be the unknown mu_s.
+        self.standstill_check_n = tuple(standstill_approach_limit_force_n(p, 1.0, d) for d in ("forward", "backward"))
         self.mode = mode
         self.set_mode(mode)
         self.reset(1)
@@ -233,7 +253,7 @@ class TrajectoryGenerator:
                   self.peak_motor_acceleration_rad_s2, self.force_cap_n, self.reversal_blanking_s,
                   self.diagnosis_threshold_n, self.diagnosis_relative, self.diagnosis_persistence_s,
                   float(self.frozen_samples), p.force_sensor_range_n / (2**p.force_sensor_bits - 1),
-                  p.force_sensor_range_n)
+                  p.force_sensor_range_n, self.standstill_check_n[0], self.standstill_check_n[1])
         if not hasattr(self, "_config"):
             self._config = np.zeros(len(TG_CONFIG))
         self._config[:] = values  # in place: compiled loops hold this array
@@ -276,6 +296,7 @@ class TrajectoryGenerator:
         self._last_reading = np.full(b, np.nan)
         self._sign = np.ones(b)
         self._blank_until_s = np.full(b, -np.inf)
+        self._standstill = np.zeros(b)
 
     @property
     def diagnosis_cause(self) -> list[str]:
@@ -288,10 +309,11 @@ class TrajectoryGenerator:
         return (self.trajectory_n, self.trajectory_rate_n_s, self.trajectory_acceleration_n_s2, self.diagnosis_flag,
                 self.diagnosis_time_s, self._cause, self._exceeded_s, self._frozen_count, self._last_reading,
                 self._sign, self._blank_until_s, self._config, self._grid_n, self._travel_per_n[1.0],
-                self._travel_per_n[-1.0])
+                self._travel_per_n[-1.0], self._standstill)
 
     # --- per sample -----------------------------------------------------------------------
-    def update(self, t_s: float, demand_n: np.ndarray, direction_sign: np.ndarray) -> np.ndarray:
+    def update(self, t_s: float, demand_n: np.ndarray, direction_sign: np.ndarray,
+               standstill: np.ndarray | bool = False) -> np.ndarray:
         """Advance the trajectory by one sample toward the demand; return it, N (updated in place).
 
         Parameters
@@ -299,10 +321,12 @@ class TrajectoryGenerator:
         t_s : time, s.
         demand_n : raw force demand, N, shape (B,).
         direction_sign : allocated braking direction (+1 forward, -1 backward), shape (B,).
+        standstill : the wheel-speed sensor reads 0 (the wheel direction), shape (B,).
         """
         b = self.batch_size
         tg_update(self.arrays, float(t_s), np.broadcast_to(np.asarray(demand_n, dtype=float), (b,)),
-                  np.broadcast_to(np.asarray(direction_sign, dtype=float), (b,)))
+                  np.broadcast_to(np.asarray(direction_sign, dtype=float), (b,)),
+                  np.broadcast_to(np.asarray(standstill, dtype=np.bool_), (b,)))
         return self.trajectory_n
 
     def diagnose(self, t_s: float, measured_force_n: np.ndarray) -> np.ndarray:

@@ -185,7 +185,9 @@ class BatchMujocoPlant(BrakePlant):
                 values[i] = src
         self._tendon_frictionloss = self.batch.expand("tendon_frictionloss")
         self._dof_frictionloss = self.batch.expand("dof_frictionloss")
-        self._bias = self.batch.expand("actuator_biasprm")
+        self._tendon_stiffness = self.batch.expand("tendon_stiffness")
+        self._tendon_damping = self.batch.expand("tendon_damping")
+        self._tendon_lengthspring = self.batch.expand("tendon_lengthspring")
 
         # --- indices --------------------------------------------------------------------
         self._disc_act = m.actuator("disc_speed").id
@@ -209,7 +211,7 @@ class BatchMujocoPlant(BrakePlant):
         self._sensordata = bt.bind("sensordata")
         self._qfrc_constraint = bt.bind("qfrc_constraint")
         self._qfrc_applied = bt.bind("qfrc_applied")
-        self._actuator_force = bt.bind("actuator_force")
+        self._qfrc_passive = bt.bind("qfrc_passive")
         self._ten_length, self._ten_velocity = bt.bind("ten_length"), bt.bind("ten_velocity")
         self._state = bt.state
         self._warning = bt.warning
@@ -259,13 +261,14 @@ class BatchMujocoPlant(BrakePlant):
             self._act[:, 0] = x[:, 4]
         self._tendon_frictionloss[:, self._slip_tendons] = 0.0
         self._dof_frictionloss[:, self._spindle_dof] = 0.0
-        self._bias[:, self._fric_act, 1:3] = 0.0
+        self._tendon_stiffness[:, self._slip_tendons] = 0.0
+        self._tendon_damping[:, self._slip_tendons] = 0.0
         bt.forward()
         self.time_s = 0.0
         self.pad_normal_n = np.zeros((self.batch_size, 2))
         self._normal_filtered = np.zeros((self.batch_size, 2))
         self.pad_stuck = np.zeros((self.batch_size, 2), dtype=np.bool_)
-        self._pad_anchor = np.zeros((self.batch_size, 2))
+        self._pad_anchor = np.zeros((self.batch_size, 2, 3))
         self.last_voltage_v = np.zeros(self.batch_size)
         self.diverged = np.zeros(self.batch_size, dtype=bool)
         self.diverged_time_s = np.full(self.batch_size, np.nan)
@@ -280,6 +283,7 @@ class BatchMujocoPlant(BrakePlant):
         if self.disc_mode == "bench":
             self._ctrl[:, self._disc_act] = speed
         self._qvel[:, self._disc_dof] = speed
+        self.batch.forward()  # the pads' slip speeds at the new disc speed (as MujocoPlant)
 
     def set_disc_target(self, speed_rad_s: np.ndarray | float) -> None:
         """Change only the bench drum's speed demand (the disc follows through its speed control)."""
@@ -301,7 +305,8 @@ class BatchMujocoPlant(BrakePlant):
         alive = ~self.diverged  # frozen members are neither stepped nor given friction
         for _ in range(self.substeps):
             batch_friction_laws(self._ctrl, self._sensordata, self._ten_velocity, self._ten_length,
-                                self._tendon_frictionloss, self._dof_frictionloss, self._bias, self._normal_filtered,
+                                self._tendon_frictionloss, self._dof_frictionloss, self._tendon_stiffness,
+                                self._tendon_damping, self._tendon_lengthspring, self._normal_filtered,
                                 self.pad_stuck, self._pad_anchor, self._index,
                                 self._config, self.friction_coefficient, alive)
             self._step()
@@ -409,8 +414,7 @@ class BatchMujocoPlant(BrakePlant):
     @property
     def brake_torque_nm(self) -> np.ndarray:
         # As MujocoPlant (ewb_mj.native.pad_friction_torque_nm), per member.
-        return (-self._qfrc_constraint[:, self._disc_dof]
-                + self._r_eff * self._actuator_force[:, self._fric_act].sum(axis=1))
+        return -self._qfrc_constraint[:, self._disc_dof] - self._qfrc_passive[:, self._disc_dof]
 
     @property
     def pad_friction_n(self) -> np.ndarray:

@@ -26,7 +26,6 @@ load drives the motor: ``eta_b tau_L``), which are the reduced model with
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import mujoco

@@ -183,7 +183,8 @@ class MujocoPlant(BrakePlant):
         # Views of each simulation's arrays for the compiled step (they stay valid: MuJoCo
         # never reallocates them).
         self._views = [(mb._address, d._address, d.ctrl, d.sensordata, d.ten_velocity, d.ten_length,
-                        mb.tendon_frictionloss, mb.dof_frictionloss, mb.actuator_biasprm)
+                        mb.tendon_frictionloss, mb.dof_frictionloss, mb.tendon_stiffness, mb.tendon_damping,
+                        mb.tendon_lengthspring)
                        for mb, d in zip(self.models, self.data)]
         self.reset()
 
@@ -206,7 +207,8 @@ class MujocoPlant(BrakePlant):
         for mb, d in zip(self.models, self.data):
             mb.tendon_frictionloss[self._slip_tendons] = 0.0
             mb.dof_frictionloss[self._spindle_dof] = 0.0
-            mb.actuator_biasprm[list(self._fric_act), 1:3] = 0.0
+            mb.tendon_stiffness[self._slip_tendons] = 0.0
+            mb.tendon_damping[self._slip_tendons] = 0.0
             mujoco.mj_forward(mb, d)
         self.time_s = 0.0
         self._steps = 0
@@ -216,16 +218,18 @@ class MujocoPlant(BrakePlant):
         self._normal_filtered = np.zeros((self.batch_size, 2))
         #: Whether each pad sticks (on its shear spring), and the spring's anchor, m.
         self.pad_stuck = np.zeros((self.batch_size, 2), dtype=np.bool_)
-        self._pad_anchor = np.zeros((self.batch_size, 2))
+        self._pad_anchor = np.zeros((self.batch_size, 2, 3))
         self.last_voltage_v = np.zeros(self.batch_size)
         return self.measure()
 
     def set_disc_speed(self, speed_rad_s: np.ndarray | float) -> None:
         speed = np.broadcast_to(np.asarray(speed_rad_s, dtype=float), (self.batch_size,))
-        for d, w in zip(self.data, speed):
+        for mb, d, w in zip(self.models, self.data, speed):
             if self.disc_mode == "bench":
                 d.ctrl[self._disc_act] = w
             d.qvel[self._disc_dof] = w
+            # The velocity-derived fields (the pads' slip speeds the friction law reads) at the new speed.
+            mujoco.mj_forward(mb, d)
 
     def set_disc_target(self, speed_rad_s: np.ndarray | float) -> None:
         """Change only the bench drum's speed demand (the disc follows through its speed control)."""
@@ -333,9 +337,7 @@ class MujocoPlant(BrakePlant):
     def brake_torque_nm(self) -> np.ndarray:
         # Torque of the pads' friction on the disc, positive when it brakes a
         # forward-turning disc (ewb_mj.native.pad_friction_torque_nm).
-        r = self.params.effective_radius_m
-        return np.array([pad_friction_torque_nm(d.qfrc_constraint, d.actuator_force, self._index, r)
-                         for d in self.data])
+        return np.array([pad_friction_torque_nm(d.qfrc_constraint, d.qfrc_passive, self._index) for d in self.data])
 
     @property
     def disc_speed_rad_s(self) -> np.ndarray:

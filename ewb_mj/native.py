@@ -14,7 +14,6 @@ package itself loads, so the compiled loop steps the very
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import mujoco
@@ -49,8 +48,7 @@ MJ_STEP = _load_mj_step()
 
 #: Layout of the integer array ``index`` of :func:`advance_caliper` (addresses in the model).
 PLANT_INDEX = ("touch_inner", "touch_outer", "slip_inner", "slip_outer", "screw_tendon", "screw_band_actuator",
-               "motor_actuator", "spindle_dof", "disc_dof", "substeps", "use_efficiency", "shear_inner",
-               "shear_outer")
+               "motor_actuator", "spindle_dof", "disc_dof", "substeps", "use_efficiency")
 #: Layout of the float array ``config`` of :func:`advance_caliper`.
 PLANT_CONFIG = ("lag", "pad_stick_speed_m_s", "static_friction_ratio", "axial_stiffness_n_per_m",
                 "axial_damping_n_s_per_m", "screw_ratio_m_per_rad", "screw_band_half_width", "screw_band_offset",
@@ -65,8 +63,7 @@ def plant_index(model: mujoco.MjModel, params, substeps: int) -> np.ndarray:
                      m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id,
                      m.tendon("screw").id, m.actuator("screw_loss").id, m.actuator("motor").id,
                      m.joint("spindle_rotation").dofadr[0], m.joint("disc_rotation").dofadr[0], substeps,
-                     int(params.screw_model == "efficiency"), m.actuator("pad_inner_friction").id,
-                     m.actuator("pad_outer_friction").id], dtype=np.int64)
+                     int(params.screw_model == "efficiency")], dtype=np.int64)
 
 
 def screw_band(params) -> tuple[float, float]:
@@ -110,17 +107,23 @@ SENSOR_CONFIG = ("force_sensor_noise_std_n", "current_sensor_noise_std_a", "forc
 
 
 @numba.njit(cache=True, inline="always")
-def friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss, biasprm,
-                  normal_filtered_n, pad_stuck, pad_anchor_m, index, config, mu):  # pragma: no cover
+def friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss, tendon_stiffness,
+                  tendon_damping, tendon_lengthspring, normal_filtered_n, pad_stuck, pad_anchor_m, index, config,
+                  mu):  # pragma: no cover
     """The friction of one simulation for its next physics step (the arrays are that
     simulation's; see :func:`advance_caliper`).
 
     Each pad is either *sliding*: its slip tendon's dry-friction bound is ``mu N``
     (MuJoCo's solver then applies the bound against the slip), or *stuck*: it holds
-    on its shear spring, ``k (anchor - s) - c v`` along the slip tendon, anchored where
+    on its shear spring, ``k (anchor - s) - c v`` along the slip tendon (the tendon's
+    own stiffness and damping, with the anchor as its spring length), anchored where
     it stuck (no creep). A sliding pad sticks once its slip speed falls below
-    ``pad_stick_speed_m_s``, its spring starting at the sliding friction force; a stuck
-    pad slips once the spring's force exceeds the static bound ``mu_s N``. The roller
+    ``pad_stick_speed_m_s``, its spring starting at the sliding friction force. A stuck
+    pad whose spring force would exceed the static bound ``mu_s N`` breaks away: the
+    spring *yields* (elasto-plastic, as a bristle), its anchor following so that it
+    carries the kinetic bound ``mu N`` without damping, and a yielding pad faster than
+    ``pad_stick_speed_m_s`` slides again. So the force is continuous through every
+    transition and a pad dragged slowly at its bound does not chatter. The roller
     screw's stick band is the spindle's dry friction (:func:`screw_band`).
     """
     lag, v_stick, ratio_s = config[0], config[1], config[2]
@@ -130,27 +133,41 @@ def friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionlos
     normal_filtered_n[0] += lag * (sensordata[index[0]] - normal_filtered_n[0])
     normal_filtered_n[1] += lag * (sensordata[index[1]] - normal_filtered_n[1])
     for k in range(2):
-        tendon, act = index[2 + k], index[11 + k]
-        normal = max(normal_filtered_n[k], 0.0)
-        kinetic = mu * normal
+        tendon = index[2 + k]
+        kinetic = mu * max(normal_filtered_n[k], 0.0)
         s, v = ten_length[tendon], ten_velocity[tendon]
+        state = pad_anchor_m[k]  # (anchor m, sign of the last sliding friction, yielding)
+        if not pad_stuck[k]:
+            if abs(v) < v_stick and kinetic > 0.0:
+                # It stops: the spring takes over the friction force of the sliding that just
+                # ended, -mu N sign of its last sliding speed (v may already have crossed 0).
+                pad_stuck[k] = True
+                state[0] = s + (kinetic / k_sh) * state[1]
+                state[2] = 1.0
+            else:
+                state[1] = -1.0 if v > 0.0 else 1.0
+        elif state[2] != 0.0 and abs(v) > v_stick:
+            pad_stuck[k] = False  # yielding and fast: sliding again
+            state[1] = -1.0 if v > 0.0 else 1.0
         if pad_stuck[k]:
-            if abs(k_sh * (pad_anchor_m[k] - s) - c_sh * v) > ratio_s * kinetic:
-                pad_stuck[k] = False  # the static bound is exceeded: it slips
-        elif abs(v) < v_stick and kinetic > 0.0:
-            pad_stuck[k] = True
-            # The spring takes over the sliding friction force, -mu N sign(v).
-            pad_anchor_m[k] = s - (kinetic / k_sh) * (1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0))
-        if pad_stuck[k]:
+            force = k_sh * (state[0] - s)
+            bound = kinetic if state[2] != 0.0 else ratio_s * kinetic
+            if abs(force) > bound:
+                # Breakaway (past mu_s N) or sliding on (past mu N): the spring yields, its
+                # anchor following the pad so that it carries the kinetic bound.
+                state[0] = s + (kinetic / k_sh) * (1.0 if force > 0.0 else -1.0)
+                state[2] = 1.0
+            else:
+                state[2] = 0.0
             tendon_frictionloss[tendon] = 0.0
-            biasprm[act, 1] = -k_sh
-            biasprm[act, 2] = -c_sh
-            ctrl[act] = k_sh * pad_anchor_m[k]
+            tendon_stiffness[tendon] = k_sh
+            tendon_damping[tendon] = 0.0 if state[2] != 0.0 else c_sh
+            tendon_lengthspring[tendon, 0] = state[0]
+            tendon_lengthspring[tendon, 1] = state[0]
         else:
             tendon_frictionloss[tendon] = kinetic
-            biasprm[act, 1] = 0.0
-            biasprm[act, 2] = 0.0
-            ctrl[act] = 0.0
+            tendon_stiffness[tendon] = 0.0
+            tendon_damping[tendon] = 0.0
     if index[10]:
         screw = index[4]
         load_torque = ratio * (k_ax * ten_length[screw] + d_ax * ten_velocity[screw])
@@ -160,8 +177,8 @@ def friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionlos
 
 @numba.njit(cache=True, inline="always")
 def advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss,
-                    dof_frictionloss, biasprm, normal_filtered_n, pad_stuck, pad_anchor_m, index, config,
-                    motor_voltage_v, mu):  # pragma: no cover
+                    dof_frictionloss, tendon_stiffness, tendon_damping, tendon_lengthspring, normal_filtered_n,
+                    pad_stuck, pad_anchor_m, index, config, motor_voltage_v, mu):  # pragma: no cover
     """One control period of one caliper simulation: per physics step, the friction of the
     pads and the screw (:func:`friction_laws`), then ``mj_step``.
 
@@ -169,47 +186,52 @@ def advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_len
     ----------
     model_ptr, data_ptr : ``mjModel`` / ``mjData`` addresses (``_address``).
     ctrl, sensordata, ten_velocity, ten_length : the data's arrays (views).
-    tendon_frictionloss, dof_frictionloss, biasprm : the model's arrays (views; written).
+    tendon_frictionloss, dof_frictionloss, tendon_stiffness, tendon_damping, tendon_lengthspring :
+        the model's arrays (views; the slip tendons' and the spindle's entries are written).
     normal_filtered_n : (2,) lagged pad normal forces, N (state, updated in place).
-    pad_stuck, pad_anchor_m : (2,) whether each pad sticks, and its spring's anchor
-        (slip-tendon length), m (state, updated in place).
+    pad_stuck, pad_anchor_m : (2,) whether each pad sticks; (2, 3) its spring's anchor
+        (slip-tendon length, m), the sign of its friction force while it last slid, and
+        1 while its spring yields (state, updated in place).
     index, config : :data:`PLANT_INDEX` / :data:`PLANT_CONFIG` layouts.
     motor_voltage_v : motor terminal voltage, V.
     mu : kinetic pad/disc friction coefficient.
     """
     ctrl[index[6]] = motor_voltage_v
     for _ in range(index[9]):
-        friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss, biasprm,
-                      normal_filtered_n, pad_stuck, pad_anchor_m, index, config, mu)
+        friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss,
+                      tendon_stiffness, tendon_damping, tendon_lengthspring, normal_filtered_n, pad_stuck,
+                      pad_anchor_m, index, config, mu)
         MJ_STEP(model_ptr, data_ptr)
 
 
 @numba.njit(cache=True)
-def batch_friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss, biasprm,
-                        normal_filtered_n, pad_stuck, pad_anchor_m, index, config, mu, alive):  # pragma: no cover
+def batch_friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss,
+                        tendon_stiffness, tendon_damping, tendon_lengthspring, normal_filtered_n, pad_stuck,
+                        pad_anchor_m, index, config, mu, alive):  # pragma: no cover
     """:func:`friction_laws` for every simulation of a ``mujoco.batch`` whose ``alive`` is set
     (arrays with a leading batch axis; ``config``: one :data:`PLANT_CONFIG` row per member)."""
     for b in range(ctrl.shape[0]):
         if alive[b]:
             friction_laws(ctrl[b], sensordata[b], ten_velocity[b], ten_length[b], tendon_frictionloss[b],
-                          dof_frictionloss[b], biasprm[b], normal_filtered_n[b], pad_stuck[b], pad_anchor_m[b],
-                          index, config[b], mu[b])
+                          dof_frictionloss[b], tendon_stiffness[b], tendon_damping[b], tendon_lengthspring[b],
+                          normal_filtered_n[b], pad_stuck[b], pad_anchor_m[b], index, config[b], mu[b])
 
 
 @numba.njit(cache=True, inline="always")
-def pad_friction_torque_nm(qfrc_constraint, actuator_force, index, radius_m):  # pragma: no cover
+def pad_friction_torque_nm(qfrc_constraint, qfrc_passive, index):  # pragma: no cover
     """The pads' friction torque on the disc, N m (positive brakes a forward disc): the
     sliding pads' dry-friction rows (the only constraint force with a moment about the
-    disc's axis: the pads' normal forces are parallel to it) and the stuck pads' springs."""
-    return -qfrc_constraint[index[8]] + radius_m * (actuator_force[index[11]] + actuator_force[index[12]])
+    disc's axis: the pads' normal forces are parallel to it) and the stuck pads' springs
+    (the only passive force on the disc's hinge)."""
+    return -qfrc_constraint[index[8]] - qfrc_passive[index[8]]
 
 
 def pad_friction_forces_n(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     """The pads' friction forces (inner, outer) along their slip tendons, N: a sliding pad's
     dry-friction row plus a stuck pad's shear spring. Positive brakes a forward-turning disc."""
-    out = np.array([data.actuator_force[model.actuator("pad_inner_friction").id],
-                    data.actuator_force[model.actuator("pad_outer_friction").id]])
     tendons = (model.tendon("pad_inner_slip").id, model.tendon("pad_outer_slip").id)
+    out = np.array([model.tendon_stiffness[t] * (model.tendon_lengthspring[t, 0] - data.ten_length[t])
+                    - model.tendon_damping[t] * data.ten_velocity[t] for t in tendons])
     rows = np.flatnonzero(data.efc_type == mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
     for r in rows:
         tendon = int(data.efc_id[r])

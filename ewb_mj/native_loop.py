@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from .hold import standstill_hold
 from .native import advance_caliper, pad_friction_torque_nm, sensor_readings
 
 __all__ = ["NativeParts", "native_eligible", "run_native", "NATIVE_COLUMNS", "measurement_arrays"]
@@ -68,7 +69,7 @@ NATIVE_COLUMNS = ("clamp_force_n", "clamp_force_measured_n", "motor_angle_rad", 
                   "motor_speed_rad_s", "motor_current_a", "motor_current_demand_a", "motor_voltage_v",
                   "motor_power_w", "battery_current_a", "wedge_position_m", "brake_torque_nm", "disc_speed_rad_s",
                   "wheel_direction", "demand_n", "trajectory_n", "diagnosis_flag", "mu", "disc_angle_rad",
-                  "load_torque_nm")
+                  "load_torque_nm", "standstill_hold")
 _DIVERGED = 1
 
 
@@ -87,13 +88,13 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
     """
     (dt, trajectory_n, diagnosis_flag, demand_n, mu_steps, disc_steps, disc_actuator, load_steps, plant_views,
      normal_filtered_n, pad_stuck, pad_anchor_m, pad_normal_n, index, config, voltage_limit_v, qpos, qvel, act,
-     qfrc_constraint, qfrc_applied, actuator_force, warning_number, warnings_seen, state_index, caliper, noise,
-     sensor_config, reading, record, row0, record_every, power_config) = run
+     qfrc_constraint, qfrc_applied, qfrc_passive, warning_number, warnings_seen, state_index, caliper, noise,
+     sensor_config, reading, record, row0, record_every, power_config, hold_state, hold_config) = run
     (model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, ten_frictionloss, dof_frictionloss,
-     biasprm) = plant_views
+     ten_stiffness, ten_damping, ten_lengthspring) = plant_views
     wedge_q, spindle_q, bridge_q = state_index[0], state_index[1], state_index[2]
     spindle_v, disc_v, disc_q = state_index[4], state_index[5], state_index[6]
-    supply_v, quiescent_a, radius_m = power_config[0], power_config[1], power_config[2]
+    supply_v, quiescent_a = power_config[0], power_config[1]
     force_r, angle_r, current_r, direction_r = reading[0, 0:1], reading[1, 0:1], reading[2, 0:1], reading[3, 0:1]
     voltage = np.zeros(1)
     current_demand = np.zeros(1)
@@ -109,9 +110,11 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
             ctrl[disc_actuator] = disc_steps[k]
         qfrc_applied[disc_v] = load_steps[k]
         controller_step(k, k * dt, arrays, demand, force_r, angle_r, current_r, direction_r, voltage, current_demand)
+        standstill_hold(hold_state, hold_config, demand, force_r, direction_r, voltage)
         u = min(max(voltage[0], -voltage_limit_v), voltage_limit_v)
         advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, ten_frictionloss,
-                        dof_frictionloss, biasprm, normal_filtered_n, pad_stuck, pad_anchor_m, index, config, u, mu)
+                        dof_frictionloss, ten_stiffness, ten_damping, ten_lengthspring, normal_filtered_n, pad_stuck,
+                        pad_anchor_m, index, config, u, mu)
         pad_normal_n[0] = sensordata[index[0]]
         pad_normal_n[1] = sensordata[index[1]]
         # MuJoCo resets the data on a bad acceleration and only counts a warning.
@@ -135,10 +138,11 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
             r[0], r[1], r[2], r[3] = true_force[0], force_r[0], qpos[spindle_q], angle_r[0]
             r[4], r[5], r[6], r[7] = qvel[spindle_v], act[0], current_demand[0], u
             r[8], r[9], r[10] = power, power / supply_v + quiescent_a, qpos[wedge_q]
-            r[11] = pad_friction_torque_nm(qfrc_constraint, actuator_force, index, radius_m)
+            r[11] = pad_friction_torque_nm(qfrc_constraint, qfrc_passive, index)
             r[12], r[13] = qvel[disc_v], direction_r[0]
             r[14], r[15], r[16] = demand[0], trajectory_n[0], 1.0 if diagnosis_flag[0] else 0.0
             r[17], r[18], r[19] = mu, qpos[disc_q], load_steps[k]
+            r[20] = hold_state[0, 0]
             row += 1
     return n, row, 0, u
 
@@ -155,17 +159,22 @@ def native_eligible(plant, controller, scenario, *, on_sample=None) -> bool:
 
 
 def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurement, *, n_steps: int,
-               record_every: int, mu_resolution: float, progress: Callable[[int, int], None] | None) -> int:
+               record_every: int, mu_resolution: float, progress: Callable[[int, int], None] | None,
+               hold=None) -> int:
     """Run the closed loop compiled, filling ``out`` (the runner's arrays); return the rows recorded.
 
     ``plant`` and ``controller`` are reset, the scenario applied at t = 0, and
-    ``measurement`` is the plant's first reading. A changing mu is applied in steps of
+    ``measurement`` is the plant's first reading; ``hold``: the run's
+    :class:`ewb_mj.hold.StandstillHold` (state updated in place). A changing mu is applied in steps of
     ``mu_resolution`` (0: exact), as the Python loop does. Raises
     :class:`ewb_mj.mujoco_plant.SimulationDiverged` as the Python loop would, with
     ``partial_rows`` set to the rows recorded before the failing step.
     """
+    from .hold import StandstillHold
     from .mujoco_plant import SimulationDiverged
 
+    if hold is None:
+        hold = StandstillHold(1, plant.control_period_s)
     p = plant.params
     dt = plant.control_period_s
     n_rows = out["t_s"].shape[0]
@@ -181,7 +190,7 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     linear = p.caliper_stiffness_law == "linear"
     caliper = np.array([0.0 if linear else 1.0, p.caliper_stiffness_n_per_m, p.caliper_k1_n_per_m,
                         p.caliper_k3_n_per_m3])
-    power_config = np.array([p.supply_voltage_v, p.quiescent_current_a, p.effective_radius_m])
+    power_config = np.array([p.supply_voltage_v, p.quiescent_current_a])
     times = np.arange(n_steps) * dt
     if scenario.batch_mu is not None:
         mu_steps = np.full(n_steps, float(scenario.batch_mu[0]))
@@ -204,9 +213,9 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
         run = (dt, parts.trajectory_n, parts.diagnosis_flag, demand, mu_steps, disc_steps, disc_actuator, load_steps,
                plant._views[0], plant._normal_filtered[0], plant.pad_stuck[0], plant._pad_anchor[0],
                plant.pad_normal_n[0], plant._index, plant._config, limit, d.qpos, d.qvel, d.act, d.qfrc_constraint,
-               d.qfrc_applied, d.actuator_force, d.warning.number, plant._warnings_seen[0],
+               d.qfrc_applied, d.qfrc_passive, d.warning.number, plant._warnings_seen[0],
                state_index, caliper, plant.sensors.draw_noise(count), plant.sensors.config, reading, record, row,
-               record_every, power_config)
+               record_every, power_config, hold.state, hold.config)
         done, row, status, u = parts.closed_loop(k, count, parts.arrays, run)
         controller.sample_index = k + done
         plant.friction_coefficient = np.array([mu_steps[k + done - 1]])

@@ -83,8 +83,9 @@ class BrakeParameters:
     pad_stick_speed_m_s: float = _f(
         3.0e-4, "slip speed below which a sliding pad sticks (its static bound mu_s N then applies)")
     pad_shear_stiffness_n_per_m: float = _f(
-        1.0e8, "tangential (shear) stiffness of a stuck pad: friction material and backing plate (assumed)")
-    pad_shear_damping_n_s_per_m: float = _f(2.0e5, "tangential damping of a stuck pad (assumed)")
+        1.0e9, "tangential (shear) stiffness of a stuck pad: friction material and backing plate (assumed)")
+    pad_shear_damping_n_s_per_m: float = _f(
+        1.0e5, "tangential damping of a stuck pad that does not yield (assumed)")
     # --- sensors -----------------------------------------------------------------
     force_sensor_range_n: float = _f(90e3, "clamp-force sensor range (Hall sensor on the caliper deflection)")
     force_sensor_bits: int = field(default=10, metadata={"doc": "clamp-force sensor resolution, bits",
@@ -124,7 +125,8 @@ class BrakeParameters:
             if getattr(self, name) > 1.0:
                 raise ValueError(f"{name}: must be in (0, 1], got {getattr(self, name)!r}")
         if not 1.0 <= self.static_friction_ratio <= 2.0:
-            raise ValueError(f"static_friction_ratio: must be in [1, 2] (mu_s >= mu), got {self.static_friction_ratio!r}")
+            raise ValueError(f"static_friction_ratio: must be in [1, 2] (mu_s >= mu), "
+                             f"got {self.static_friction_ratio!r}")
         if self.effective_radius_m >= self.disc_radius_m:
             raise ValueError("effective_radius_m: must be smaller than disc_radius_m")
         if self.timestep_s > 1e-3:

@@ -56,6 +56,7 @@ __all__ = [
     "approach_limit_force_n",
     "hold_limit_force_n",
     "standstill_approach_limit_force_n",
+    "regularised_envelope_force_n",
     "self_locking_band_nm",
     "flank_force_n",
 ]
@@ -249,6 +250,15 @@ def max_holdable_force_n(p: BrakeParameters, mu: float, direction: str) -> float
     not reduced. The result is capped at the force sensor's range (the caliper's design range).
     """
     return _stall_limited_force_n(p, mu, direction, _screw_factors(p)[0])
+
+
+def regularised_envelope_force_n(p: BrakeParameters, mu: float, direction: str) -> float:
+    """The envelope the model had before it had stick, for comparison, N: a regularised
+    screw whose loss vanished at standstill, so holding took the ideal torque
+    (``max(e, 1)`` of the approach factor ``e``)."""
+    drive, back = _screw_factors(p)
+    factor = drive if mu < math.tan(p.wedge_angle_rad) else back
+    return _stall_limited_force_n(p, mu, direction, max(factor, 1.0))
 
 
 def standstill_approach_limit_force_n(p: BrakeParameters, mu_static: float, direction: str) -> float:

@@ -12,13 +12,27 @@ Backward braking, and the nonlinear caliper, use the model linearised at
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement
 from .reduced import ReducedModel, reduced_model
 
-__all__ = ["ReducedPlant"]
+__all__ = ["ReducedPlant", "region_screw_efficiency"]
+
+
+def region_screw_efficiency(params: BrakeParameters, mu_signed: float) -> float:
+    """The reduced model's ``screw_efficiency`` on the screw's sliding branch of an apply, at a
+    signed mu (negative when the friction pushes the wedge out): ``eta_f`` while the motor
+    pushes the wedge in against the load (``mu_signed < tan alpha``), ``1 / eta_b`` while the
+    wedge's pull drives the motor; 1 for the ideal screw."""
+    if params.screw_model != "efficiency":
+        return 1.0
+    if mu_signed < math.tan(params.wedge_angle_rad):
+        return params.screw_efficiency_driving
+    return 1.0 / params.screw_efficiency_backdriving
 
 
 class ReducedPlant(BrakePlant):
@@ -31,19 +45,24 @@ class ReducedPlant(BrakePlant):
     control_period_s : ZOH discretisation step, s.
     operating_clamp_force_n : linearisation point for backward braking and the
         nonlinear caliper, N.
-    screw_efficiency : constant screw efficiency eta of the model (1: ideal).
+    screw_efficiency : constant screw efficiency eta of the model (1: ideal), or None (the
+        default): the sliding branch of the parameter set's screw in each region, as the
+        multibody model's screw slides during an apply: ``eta_f`` where the motor drives
+        the load (the effective mu below tan alpha), ``1 / eta_b`` where the wedge's pull
+        drives the motor (:func:`region_screw_efficiency`; 1 for the ideal screw). The
+        reduced model has no stick: at a hold its screw keeps sliding.
     disc_mode : ``"bench"`` (disc speed held) or ``"free"`` (rig inertia braked).
     seed : sensor noise seed.
     """
 
     def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
-                 operating_clamp_force_n: float = 10e3, screw_efficiency: float = 1.0, disc_mode: str = "bench",
+                 operating_clamp_force_n: float = 10e3, screw_efficiency: float | None = None, disc_mode: str = "bench",
                  seed: int | None = 0) -> None:
         super().__init__(params, batch_size, control_period_s, seed)
         if disc_mode not in ("bench", "free"):
             raise ValueError(f"disc_mode: must be bench or free, got {disc_mode!r}")
         self.operating_clamp_force_n = float(operating_clamp_force_n)
-        self.screw_efficiency = float(screw_efficiency)
+        self.screw_efficiency = None if screw_efficiency is None else float(screw_efficiency)
         self.disc_mode = disc_mode
         self._cache: dict[tuple[float, int], tuple[ReducedModel, np.ndarray, np.ndarray, np.ndarray]] = {}
         self._x = np.zeros((self.batch_size, 5))
@@ -54,8 +73,10 @@ class ReducedPlant(BrakePlant):
         key = (round(mu_signed, 12), flank)
         if key not in self._cache:
             direction = "forward" if flank > 0 else "backward"
+            eta = (region_screw_efficiency(self.params, mu_signed) if self.screw_efficiency is None
+                   else self.screw_efficiency)
             model = reduced_model(self.params, abs(mu_signed), direction, self.operating_clamp_force_n,
-                                  screw_efficiency=self.screw_efficiency,
+                                  screw_efficiency=eta,
                                   friction_sign=1.0 if mu_signed >= 0 else -1.0)
             ad, bd, ed = model.discretize(self.control_period_s)
             self._cache[key] = (model, ad, bd[:, 0], ed)

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .faults import FailSafeRelease, FaultInjector
+from .hold import HoldOptions, StandstillHold
 from .native_loop import native_eligible, run_native
 from .params import BrakeParameters
 from .plant import BrakePlant
@@ -59,6 +60,7 @@ COLUMNS = (
     "diagnosis_flag",
     "disc_angle_rad",
     "load_torque_nm",
+    "standstill_hold",
 )
 
 #: ``on_sample(t_s, plant, row)``: called after every recorded step; ``row`` maps
@@ -121,7 +123,8 @@ def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: di
 def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, duration_s: float | None = None,
                     record_every: int = 1, mu_resolution: float = 1e-3, on_sample: SampleHook | None = None,
                     progress: Callable[[int, int], None] | None = None,
-                    fail_safe: FailSafeRelease | None = None, native: bool = True) -> dict[str, np.ndarray]:
+                    fail_safe: FailSafeRelease | None = None, native: bool = True,
+                    hold: HoldOptions | None = None) -> dict[str, np.ndarray]:
     """Run a scenario in closed loop; return the recorded time series.
 
     Parameters
@@ -145,6 +148,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
         simulation, a scenario without faults or fail-safe, no ``on_sample`` (every
         controller has its compiled loops). Same series to the last bit; False: always
         the Python loop.
+    hold : the wheel control unit's standstill hold between the controller and the
+        bridge (:mod:`ewb_mj.hold`; None: the default :class:`HoldOptions`, on).
 
     Returns
     -------
@@ -196,10 +201,11 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     demand = np.zeros(b)
     nan_current = np.full(b, np.nan)
     failsafe = scenario.fail_safe
+    supervisor = StandstillHold(b, dt, hold)
     if native and native_eligible(plant, controller, scenario, on_sample=on_sample):
         try:
             run_native(plant, controller, scenario, out, measurement, n_steps=n_steps, record_every=record_every,
-                       mu_resolution=float(mu_resolution), progress=progress)
+                       mu_resolution=float(mu_resolution), progress=progress, hold=supervisor)
         except SimulationDiverged as exc:
             exc.partial_series = _truncate(out, exc.partial_rows, controller)
             raise
@@ -215,7 +221,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
         if value != demand_value:
             demand = np.full(b, value)
             demand_value = value
-        voltage = controller.update(t, demand, measurement)
+        voltage = np.array(controller.update(t, demand, measurement), dtype=float)
+        supervisor.apply(demand, measurement.clamp_force_n, measurement.wheel_direction, voltage)
         if failsafe:
             voltage = injector.voltage(voltage, measurement)
         try:
@@ -258,6 +265,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                 "diagnosis_flag": controller.diagnosis_flag,
                 "disc_angle_rad": plant.disc_angle_rad,
                 "load_torque_nm": plant.load_torque_nm,
+                "standstill_hold": supervisor.holding.astype(float),
             }
             t_row = (k + 1) * dt
             out["t_s"][row_i] = t_row

@@ -377,11 +377,11 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
 
 def _stop_duration_s(params: BrakeParameters, mu: float, force_n: float) -> float:
     """Time the ``stop`` takes at a clamp force, s (the rig inertia against 2 mu F_N r_eff),
-    from the step's time, at least 0.5 s."""
+    from the step's time with 0.3 s for the apply and the rebound on the pads, at least 0.5 s."""
     w0 = STOP_SPEED_KMH / 3.6 / params.wheel_radius_m
     inertia = params.rig_inertia_kg_m2 + 0.5 * params.disc_mass_kg * params.disc_radius_m**2
     torque = 2.0 * mu * force_n * params.effective_radius_m
-    return max(0.5, T_STEP_S + 0.15 + inertia * w0 / torque) if torque > 0 else 10.0
+    return max(0.5, T_STEP_S + 0.3 + inertia * w0 / torque) if torque > 0 else 10.0
 
 
 def _standstill_scenario(name: str, params: BrakeParameters, mu: float, direction: str, demand_n: float | None,

@@ -21,7 +21,15 @@ import numpy as np
 
 from .mujoco_plant import MujocoPlant, compile_model
 from .params import BrakeParameters
-from .reduced import flank_force_n, max_holdable_force_n, static_operating_point
+from .reduced import (
+    approach_limit_force_n,
+    flank_force_n,
+    hold_limit_force_n,
+    max_holdable_force_n,
+    self_locking_band_nm,
+    standstill_approach_limit_force_n,
+    static_operating_point,
+)
 
 __all__ = ["solve_statics", "settle_plant", "RigServo", "DIRECTIONS", "direction_sign"]
 
@@ -146,12 +154,18 @@ def solve_statics(p: BrakeParameters, mu: float, direction: str, clamp_force_n: 
     if model_path is not None:
         compile_model(p, model_path=model_path)  # a missing or broken file fails first
     f_max = max_holdable_force_n(p, mu, direction)
+    mu_s = p.static_friction_ratio * mu
     result: dict = {
         "mu": mu,
         "direction": direction,
         "requested_force_n": clamp_force_n,
         "holdable": bool(clamp_force_n <= f_max),
         "max_holdable_force_n": f_max,
+        "approach_limit_force_n": approach_limit_force_n(p, mu, direction),
+        "hold_limit_force_n": hold_limit_force_n(p, mu, direction),
+        "standstill_approach_limit_force_n": standstill_approach_limit_force_n(p, mu_s, direction),
+        "self_locking_band_nm": list(self_locking_band_nm(p, mu_s, clamp_force_n)) if mu_s >= math.tan(
+            p.wedge_angle_rad) else None,
     }
     if not result["holdable"]:
         return result
@@ -182,7 +196,15 @@ def solve_statics(p: BrakeParameters, mu: float, direction: str, clamp_force_n: 
     # Spindle force "pushing the wedge in": the axial force times the sign of the
     # rod's transmission (forward +1, backward about -cos 2 alpha).
     spindle_in = f_ax * float(np.sign(op["rod_transmission"]))
+    # The screw sticks at a hold: any motor torque in [eta_b, 1 / eta_f] |tau_L| holds; the
+    # least of them is what holding costs at standstill (power R i^2).
+    tau_load = abs(f_ax) * p.screw_ratio_m_per_rad
+    least_torque = tau_load * (p.screw_efficiency_backdriving if p.screw_model == "efficiency" else 1.0)
+    least_current = least_torque / k
     result.update({
+        "least_hold_torque_nm": least_torque,
+        "least_hold_current_a": least_current,
+        "least_hold_power_w": p.motor_resistance_ohm * least_current**2,
         "settled": settled,
         "clamp_force_n": clamp,
         "pad_normal_force_inner_n": float(normal[0]),

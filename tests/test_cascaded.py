@@ -145,7 +145,13 @@ def test_reversal_fade_stop_end_stable_without_diagnosis(params, out_dir, name):
     scenario, [(series, s)] = _run(params, out_dir, name)
     assert not s["diagnosis_raised"]
     final_demand = s["final_demand_n"]
-    assert s["final_force_n"] == pytest.approx(final_demand, rel=0.02)
+    if name == "stop":
+        # At standstill the hold switches the motor off (ewb_mj.hold): the spindle relaxes
+        # and the wedge settles back on the pads' shear compliance, by 2.6 % at 25 kN.
+        assert np.all(series["standstill_hold"][-1000:] == 1.0)
+        assert s["final_force_n"] == pytest.approx(final_demand, rel=0.04)
+    else:
+        assert s["final_force_n"] == pytest.approx(final_demand, rel=0.02)
     assert s["final_force_ptp_n"] < 0.03 * final_demand  # settled, no limit cycle
     assert s["final_motor_speed_rms_rad_s"] < 5.0
     if name == "reversal":

@@ -12,7 +12,7 @@ import pytest
 from ewb_mj.linearise import linearise_multibody
 from ewb_mj.mujoco_plant import compile_model
 from ewb_mj.reduced import reduced_model
-from ewb_mj.reduced_plant import ReducedPlant
+from ewb_mj.reduced_plant import ReducedPlant, region_screw_efficiency
 from ewb_mj.statics import settle_plant
 
 
@@ -55,7 +55,7 @@ def test_open_loop_reduced_plant_agrees(params, mu):
     plant = ReducedPlant(params)
     plant.set_friction(mu)
     plant.set_disc_speed(params.bench_disc_speed_rad_s)
-    model = reduced_model(params, mu)
+    model = reduced_model(params, mu, screw_efficiency=region_screw_efficiency(params, mu))
     x_eq = model.steady_state(2.0)
     plant.reset(x_eq)
     f0 = plant.clamp_force_n[0]
@@ -119,11 +119,14 @@ def test_braking_the_rig_to_standstill(params):
     jitter = normals[window // 2: window // 2 + smooth.size] - smooth
     assert np.max(np.abs(jitter)) / np.mean(normals) < 0.01
     assert np.min(normals) > 0.5 * np.mean(normals)  # the pads never separate
-    # No reversal beyond a creep of the order of the friction law's regularisation
-    # speed (the wedge relaxing as its self-energising pull disappears drags the
-    # disc back by about 1 mm/s at r_eff), and at standstill without load torque
-    # the friction vanishes.
-    assert speeds.min() * params.effective_radius_m > -2.0 * params.pad_stick_speed_m_s
+    # No slip back: once stopped the disc turns back only elastically, by the pads'
+    # shear deflection under the kinetic friction they carried at the stop,
+    # mu F_N / (k_shear r_eff) (both pads in parallel), and at standstill without load
+    # torque the friction vanishes.
+    angle = np.cumsum(speeds) * params.timestep_s
+    stop = int(np.flatnonzero(stopped)[0])
+    elastic = mu * f_n / (params.pad_shear_stiffness_n_per_m * params.effective_radius_m)
+    assert angle[stop:].min() > angle[stop] - 2.0 * elastic
     assert np.max(np.abs(friction[-500:])) < 0.01 * mu * np.mean(normals)
 
 

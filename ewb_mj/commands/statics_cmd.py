@@ -11,7 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..reduced import max_holdable_force_n
+from ..reduced import (
+    approach_limit_force_n,
+    hold_limit_force_n,
+    max_holdable_force_n,
+    regularised_envelope_force_n,
+    standstill_approach_limit_force_n,
+)
 from ..statics import DIRECTIONS, solve_statics
 from .common import UsageError, add_params_options, dumps, finite_float, params_from_args, prepare_out_dir, write_atomic
 
@@ -30,8 +36,13 @@ TABLE_KEYS = (
     ("caliper_deflection_m", "caliper deflection [m]", "{:.4g}"),
     ("wedge_position_m", "wedge position x_W [m]", "{:.4g}"),
     ("clamp_stiffness_n_per_m", "clamp stiffness [N/m]", "{:.4g}"),
+    ("least_hold_current_a", "least holding current [A]", "{:.3f}"),
+    ("least_hold_power_w", "least holding power [W]", "{:.2f}"),
     ("holdable", "holdable", "{}"),
     ("max_holdable_force_n", "max holdable force [N]", "{:.0f}"),
+    ("approach_limit_force_n", "approach limit [N]", "{:.0f}"),
+    ("hold_limit_force_n", "hold limit [N]", "{:.0f}"),
+    ("standstill_approach_limit_force_n", "standstill approach limit [N]", "{:.0f}"),
 )
 
 
@@ -95,17 +106,33 @@ def run_table(args: argparse.Namespace) -> int:
                              f"{r['max_holdable_force_n'] / 1e3:.1f} kN) |")
             print(lines[-1], flush=True)
     env_mu = np.round(np.linspace(0.0, 1.0, 11), 2)
-    lines += ["", "## Capability envelope: largest holdable clamp force at 12 V", "",
-              "| mu | forward [kN] | backward [kN] |", "|---|---|---|"]
+    lines += ["", "## Capability envelope at 12 V (forward / backward, kN)", "",
+              "closed loop: bring up, hold and bring back down (the controllers' envelope); approach: "
+              "bring up with the disc turning (a constant 12 V stalls here); hold: keep once there (the "
+              "screw sticks, eta_b); standstill: bring up with the disc at rest (the pads' static friction "
+              "opposes the apply, mu_s = static_friction_ratio mu); without stick: the envelope of the "
+              "regularised screw before the model had stick.", "",
+              "| mu | closed loop | approach | hold | standstill approach | without stick |",
+              "|---|---|---|---|---|---|"]
     envelope = []
     for mu in env_mu:
-        f_fwd = max_holdable_force_n(params, float(mu), "forward")
-        f_bwd = max_holdable_force_n(params, float(mu), "backward")
-        envelope.append({"mu": float(mu), "forward_n": f_fwd, "backward_n": f_bwd})
-        lines.append(f"| {mu:.1f} | {f_fwd / 1e3:.1f} | {f_bwd / 1e3:.1f} |")
+        m = float(mu)
+        row = {"mu": m}
+        cells = []
+        for key, fn in (("closed_loop", max_holdable_force_n), ("approach", approach_limit_force_n),
+                        ("hold", hold_limit_force_n),
+                        ("standstill_approach", lambda p, mu, d: standstill_approach_limit_force_n(
+                            p, p.static_friction_ratio * mu, d)),
+                        ("without_stick", regularised_envelope_force_n)):
+            f_fwd, f_bwd = fn(params, m, "forward"), fn(params, m, "backward")
+            row[f"{key}_forward_n"], row[f"{key}_backward_n"] = f_fwd, f_bwd
+            cells.append(f"{f_fwd / 1e3:.1f} / {f_bwd / 1e3:.1f}")
+        row["forward_n"], row["backward_n"] = row["closed_loop_forward_n"], row["closed_loop_backward_n"]
+        envelope.append(row)
+        lines.append(f"| {m:.1f} | " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
     write_atomic(out / "statics.json", dumps({"statics": rows, "envelope": envelope}))
     write_atomic(out / "statics.md", text)
-    print("\n".join(lines[-(len(env_mu) + 4):]))
+    print("\n".join(lines[-(len(env_mu) + 6):]))
     print(f"wrote {out / 'statics.md'} and {out / 'statics.json'}")
     return 0
