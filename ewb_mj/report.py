@@ -37,7 +37,10 @@ def _finite_min(values) -> float:
 
 def summarise(results: list[dict]) -> dict:
     """The headline figures and the checks of the issue, from the case results."""
-    lin = [r for r in results if r["kind"] == "linearisation" and r.get("holdable") and r.get("settled", True)]
+    lin_all = [r for r in results if r["kind"] == "linearisation" and r.get("holdable") and r.get("settled", True)]
+    lin = [r for r in lin_all if r.get("screw", "ideal") == "ideal"]
+    sliding = [r for r in lin_all if r.get("screw") in ("driving", "backdriving")]
+    stuck = [r for r in lin_all if r.get("screw") == "stuck"]
     base_lin = [r for r in lin if r["direction"] == "forward" and r["law"] == "linear"]
     closed = [r for r in results if r["kind"] == "closed_loop"]
     base_closed = [r for r in closed if r["effect"] == "baseline" and r["direction"] == "forward"
@@ -51,12 +54,16 @@ def summarise(results: list[dict]) -> dict:
         "baseline_closed_loop_force_fit_min_pct": _finite_min(r["fit_force_pct"] for r in base_closed),
         "baseline_operating_points": len(base_lin),
         "baseline_closed_loop_cases": len(base_closed),
+        "efficiency_screw_slow_pole_error_max_pct": _finite_max(r["slow_pole_error_max_pct"] for r in sliding),
+        "efficiency_screw_operating_points": len(sliding),
+        "stuck_screw_slow_pole_error_max_pct": _finite_max(r["slow_pole_error_max_pct"] for r in stuck),
     }
     summary["baseline_checks"] = {
         "slow_poles_within_5_pct": summary["baseline_slow_pole_error_max_pct"] <= 5.0,
         "magnitude_within_1_db_to_50_hz": summary["baseline_mag_error_max_db_50hz"] <= 1.0,
         "phase_within_10_deg_to_50_hz": summary["baseline_phase_error_max_deg_50hz"] <= 10.0,
         "closed_loop_force_fit_at_least_95_pct": summary["baseline_closed_loop_force_fit_min_pct"] >= 95.0,
+        "efficiency_screw_slow_poles_within_5_pct": summary["efficiency_screw_slow_pole_error_max_pct"] <= 5.0,
     }
     # Loss of fit per nonlinearity and direction, against the baseline of the
     # same controller and direction.
@@ -145,7 +152,8 @@ def _plots(results: list[dict], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     names = []
-    lin = [r for r in results if r["kind"] == "linearisation" and r.get("holdable") and r.get("settled", True)]
+    lin = [r for r in results if r["kind"] == "linearisation" and r.get("holdable") and r.get("settled", True)
+           and r.get("screw", "ideal") == "ideal"]
     rep = next((r for r in lin if r["direction"] == "forward" and r["law"] == "linear" and r["mu"] == 0.4), None)
     if rep is not None:
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
@@ -283,6 +291,9 @@ def _markdown(metrics: dict, plots: list[str]) -> str:
         f"| closed-loop force fit, every controller and mu (10 kN and 1-5-1 kN steps) | "
         f"{_fmt(s['baseline_closed_loop_force_fit_min_pct'])} % "
         f"| >= 95 % | {ok(checks['closed_loop_force_fit_at_least_95_pct'])} |",
+        f"| efficiency screw on its sliding branch: slow poles vs the reduced model with eta_f / 1 / eta_b | "
+        f"{_fmt(s['efficiency_screw_slow_pole_error_max_pct'])} % | <= 5 % | "
+        f"{ok(checks['efficiency_screw_slow_poles_within_5_pct'])} |",
         "",
         f"**Operating region (force fit >= {FIT_REGION_PCT:.0f} %):** {s['region_statement']}",
         "",
@@ -293,7 +304,7 @@ def _markdown(metrics: dict, plots: list[str]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in cases:
-        if r["kind"] == "linearisation":
+        if r["kind"] == "linearisation" and r.get("screw", "ideal") == "ideal":
             if not r.get("holdable") or not r.get("settled", True):
                 why = "not holdable" if not r.get("holdable") else "did not settle"
                 lines.append(f"| {r['direction']} | {r['law']} | {r['force_n'] / 1e3:g} | {r['mu']:g} | "
@@ -306,7 +317,26 @@ def _markdown(metrics: dict, plots: list[str]) -> str:
                          f"{_fmt(r['mag_error_max_db_200hz'], '.3f')} |")
     lines += ["", "Near mu = tan(alpha) the real pole is a small difference of large terms (the wedge's normal "
               "force against its friction), so its *relative* error grows there although the absolute error "
-              "stays a fraction of a rad/s.", ""]
+              "stays a fraction of a rad/s.", "",
+              "### The efficiency screw (forward, linear caliper)", "",
+              "The roller screw is a dry-friction band: the motor drives the load with (L / 2 pi) F_ax / eta_f "
+              "and is back-driven below eta_b (L / 2 pi) F_ax; in between it sticks. Linearised on a sliding "
+              "branch it is the reduced model with a constant screw efficiency (the paper's 1 / eta): "
+              "screw_efficiency = eta_f while the motor drives, 1 / eta_b while the load drives it. Stuck (a "
+              "hold) the spindle is locked, which no linear model of this kind represents: that row compares "
+              "the locked multibody model with the ideal reduced model, to show how far apart they are.", "",
+              "| branch | F_N [kN] | mu | real pole (reduced) [rad/s] | its error [rad/s] | slow-pole error [%] |",
+              "|---|---|---|---|---|---|"]
+    for r in cases:
+        if r["kind"] == "linearisation" and r.get("screw", "ideal") != "ideal":
+            if not r.get("holdable") or not r.get("settled", True):
+                lines.append(f"| {r['screw']} | {r['force_n'] / 1e3:g} | {r['mu']:g} | not holdable or not "
+                             "settled | - | - |")
+                continue
+            lines.append(f"| {r['screw']} | {r['force_n'] / 1e3:g} | {r['mu']:g} | "
+                         f"{_fmt(r['real_pole_reduced_rad_s'])} | {_fmt(r['real_pole_error_rad_s'], '.3f')} | "
+                         f"{_fmt(r['slow_pole_error_max_pct'])} |")
+    lines.append("")
     if "pole_errors.png" in plots:
         lines += ["![slow-pole errors](pole_errors.png)", ""]
     if "bode_forward_mu0.4.png" in plots:

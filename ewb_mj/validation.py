@@ -33,7 +33,7 @@ from scipy import signal
 
 from controllers import make_controller
 
-from .linearise import linearise_multibody
+from .linearise import SCREW_BRANCHES, linearise_multibody, screw_branch_efficiency
 from .metrics import timeseries_csv
 from .mujoco_plant import SimulationDiverged
 from .params import BrakeParameters
@@ -140,17 +140,30 @@ def frequency_response(a: np.ndarray, b: np.ndarray, c: np.ndarray, dt_s: float,
 FREQS_HZ = np.logspace(-1, math.log10(200.0), 61)
 
 
-def compare_linearisation(p: BrakeParameters, mu: float, direction: str, force_n: float, law: str) -> dict:
-    """Slow poles and voltage-to-force frequency response, multibody vs reduced."""
-    pc = p.replace(caliper_stiffness_law=law, screw_model="ideal")
-    case = {"kind": "linearisation", "mu": mu, "direction": direction, "force_n": force_n, "law": law}
+def compare_linearisation(p: BrakeParameters, mu: float, direction: str, force_n: float, law: str,
+                          screw: str = "ideal") -> dict:
+    """Slow poles and voltage-to-force frequency response, multibody vs reduced.
+
+    ``screw``: ``"ideal"`` (efficiency 1 in both models), or a sliding branch of the
+    efficiency screw, ``"driving"`` / ``"backdriving"``: the multibody spindle's dry
+    friction linearised on that branch (:func:`ewb_mj.linearise.linearise_multibody`)
+    against the reduced model with ``screw_efficiency`` ``eta_f`` / ``1 / eta_b``, or
+    ``"stuck"``: the multibody spindle held by its friction (a hold), which the reduced
+    model cannot represent (compared with the ideal reduced model, reported).
+    """
+    if screw not in ("ideal", *SCREW_BRANCHES):
+        raise ValueError(f"screw: must be ideal or one of {', '.join(SCREW_BRANCHES)}, got {screw!r}")
+    pc = p.replace(caliper_stiffness_law=law, screw_model="ideal" if screw == "ideal" else "efficiency")
+    case = {"kind": "linearisation", "mu": mu, "direction": direction, "force_n": force_n, "law": law,
+            "screw": screw}
     if force_n > max_holdable_force_n(pc, mu, direction):
         return {**case, "holdable": False}
+    branch = "driving" if screw == "ideal" else screw
     try:
-        lin = linearise_multibody(pc, mu, direction, force_n)
+        lin = linearise_multibody(pc, mu, direction, force_n, screw_branch=branch)
     except RuntimeError as exc:  # the rig servo could not hold it still: reported, not compared
         return {**case, "holdable": True, "settled": False, "note": str(exc)}
-    red = reduced_model(pc, mu, direction, force_n)
+    red = reduced_model(pc, mu, direction, force_n, screw_efficiency=screw_branch_efficiency(pc, branch))
     red_poles = red.poles[np.argsort(np.abs(red.poles))][:3]
     mb_poles = lin.poles
     errors, abs_errors = [], []
@@ -293,6 +306,11 @@ def _cases(p: BrakeParameters, cfg: CampaignConfig) -> list[tuple[str, tuple, di
                     if law == "nonlinear" and cfg.name == "quick" and (direction != "forward" or mu != 0.4):
                         continue
                     cases.append(("compare_linearisation", (p, mu, direction, force, law), {}))
+    # The efficiency screw on its sliding branches (forward, linear caliper), and stuck.
+    for force in cfg.lin_forces_n[:2]:
+        for mu in cfg.lin_mus:
+            for screw in SCREW_BRANCHES:
+                cases.append(("compare_linearisation", (p, mu, "forward", force, "linear"), {"screw": screw}))
     for mu, direction, force in cfg.chirp_cases:
         cases.append(("open_loop_chirp", (p, mu, direction, force, cfg.chirp_duration_s), {}))
     for controller in cfg.controllers:

@@ -40,9 +40,14 @@ def test_baseline_bounds_from_metrics_json(quick):
     out, _ = quick
     metrics = json.loads((out / "metrics.json").read_text())
     cases = metrics["cases"]
-    base = [c for c in cases if c["kind"] == "linearisation" and c.get("holdable") and c["direction"] == "forward"
-            and c["law"] == "linear"]
+    lin = [c for c in cases if c["kind"] == "linearisation" and c.get("holdable") and c.get("settled", True)]
+    base = [c for c in lin if c["direction"] == "forward" and c["law"] == "linear" and c["screw"] == "ideal"]
     assert len(base) >= 3
+    # The efficiency screw on its sliding branch against the reduced model with its efficiency.
+    sliding = [c for c in lin if c["screw"] in ("driving", "backdriving")]
+    assert len(sliding) >= 3
+    for c in sliding:
+        assert c["slow_pole_error_max_pct"] <= 5.0, c
     for c in base:
         assert c["slow_pole_error_max_pct"] <= 5.0
         assert c["mag_error_max_db_50hz"] <= 1.0
