@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from .base import BrakeController
 
-__all__ = ["BrakeController", "CONTROLLER_NAMES", "make_controller"]
+__all__ = ["BrakeController", "CONTROLLER_NAMES", "FORCE_CONTROLLER_NAMES", "make_controller"]
 
 #: Registry: name -> "module:factory". Factories take (params, base_period_s, **options).
 _REGISTRY: dict[str, str] = {
@@ -19,6 +19,8 @@ _REGISTRY: dict[str, str] = {
 }
 
 CONTROLLER_NAMES: tuple[str, ...] = tuple(_REGISTRY)
+#: The force controllers (every name but the open-loop voltage source): the tables' rows.
+FORCE_CONTROLLER_NAMES: tuple[str, ...] = tuple(n for n in _REGISTRY if n != "open-loop")
 
 
 def make_controller(name: str, params, base_period_s: float = 1e-4, **options) -> BrakeController:

@@ -83,6 +83,9 @@ def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int
                            disc_mode=scenario.disc_mode, seed=seed, model_path=model_path)
     if model_path is not None:
         raise ValueError(f"model file {model_path}: needs the mujoco plant")
+    if scenario.needs_standstill_friction:
+        raise ValueError(f"scenario {scenario.name!r}: the reduced model has no standstill friction (no stick at the "
+                         "pads or the screw); it needs the mujoco plant")
     if kind == "linear":
         from .reduced_plant import ReducedPlant
 

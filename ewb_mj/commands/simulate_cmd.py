@@ -85,7 +85,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def check_arguments(args: argparse.Namespace, force_range_n: float) -> None:
+def check_arguments(args: argparse.Namespace, force_range_n: float, supply_voltage_v: float = 12.0) -> None:
     """Validate the options; :class:`UsageError` naming the first problem."""
     from controllers import CONTROLLER_NAMES
 
@@ -111,6 +111,9 @@ def check_arguments(args: argparse.Namespace, force_range_n: float) -> None:
     voltage = getattr(args, "voltage", None)
     if voltage is not None and args.controller != "open-loop":
         raise UsageError(f"--voltage: only for --controller open-loop, not {args.controller!r}")
+    if voltage is not None and abs(voltage) > supply_voltage_v:
+        raise UsageError(f"--voltage: must be in [-{supply_voltage_v:g}, {supply_voltage_v:g}] V (the supply), "
+                         f"got {voltage:g}")
     if getattr(args, "load_torque", None) is not None and args.scenario not in ("park", "park-unpowered"):
         raise UsageError(f"--load-torque: only for the park scenarios, not {args.scenario!r}")
     if args.scenario in STANDSTILL_SCENARIO_NAMES and args.plant != "mujoco":
@@ -236,7 +239,7 @@ def rerun_hook(recorder):
 def _prepare(args: argparse.Namespace):
     """Validate every input and build the run (nothing written): (params, scenario, controller, plant)."""
     params = params_from_args(args)
-    check_arguments(args, params.force_sensor_range_n)
+    check_arguments(args, params.force_sensor_range_n, params.supply_voltage_v)
     try:
         scenario = build_scenario(args.scenario, params, mu=args.mu, direction=args.direction,
                                   demand_n=args.demand, duration_s=args.duration, fail_safe=args.fail_safe,

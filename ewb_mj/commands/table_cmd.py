@@ -11,7 +11,7 @@ from .common import add_params_options, dumps, params_from_args, prepare_out_dir
 
 SCENARIOS = (("step", "forward"), ("step-40kN", "forward"), ("step-40kN", "backward"), ("steps-1-5-1kN", "forward"),
              ("ramp-15kN", "forward"), ("mu-sweep", "forward"), ("reversal", "forward"), ("fade", "forward"),
-             ("stop", "forward"), ("stuck-sensor", "forward"))
+             ("stop", "forward"), ("stuck-sensor", "forward"), ("park", "forward"), ("stop-and-hold", "forward"))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,14 +28,14 @@ def _f(x, spec=".3f"):
 
 
 def run(args: argparse.Namespace) -> int:
-    from controllers import _REGISTRY
+    from controllers import FORCE_CONTROLLER_NAMES
 
     from ..scenarios import build_scenario
     from .simulate_cmd import simulate
 
     params = params_from_args(args)
     out = prepare_out_dir(args.out)
-    controllers = args.controller or list(_REGISTRY)
+    controllers = args.controller or list(FORCE_CONTROLLER_NAMES)
     rows = []
     lines = ["| controller | scenario | direction | mu | rise 10-90 [s] | t95 [s] | overshoot [%] | "
              "ss error [%] | peak battery [A] | hold power [W] | ramp RMS [% of peak] | diagnosis |",
@@ -43,6 +43,8 @@ def run(args: argparse.Namespace) -> int:
     for controller in controllers:
         for name, direction in SCENARIOS:
             scenario = build_scenario(name, params, direction=direction)
+            if scenario.needs_standstill_friction and args.plant != "mujoco":
+                continue  # the reduced model has no standstill friction
             _, result = simulate(params, scenario, controller, args.plant, seed=0)
             runs = result.summary.get("runs", [result.summary])
             for r in runs:
