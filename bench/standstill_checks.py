@@ -38,14 +38,15 @@ def main() -> None:
         s = run(p, "park-unpowered", mu=mu, load_torque_nm=load, demand_n=demand)
         cut = np.flatnonzero(s["t_s"] < T_POWER_CUT_S)[-1]
         later = np.flatnonzero(s["t_s"] >= T_POWER_CUT_S + 1.0)[0]
+        turned = abs(s["disc_angle_rad"][-1] - s["disc_angle_rad"][cut])
         print(f"park-unpowered mu {mu} load {load:+.0f} N m demand {demand / 1e3:g} kN: force at cut "
               f"{s['clamp_force_n'][cut]:.0f} N, 1 s later {s['clamp_force_n'][later]:.0f} N, end "
-              f"{s['clamp_force_n'][-1]:.0f} N, disc turned {abs(s['disc_angle_rad'][-1] - s['disc_angle_rad'][cut]):.3g}"
-              " rad")
+              f"{s['clamp_force_n'][-1]:.0f} N, disc turned {turned:.3g} rad")
     for controller in ("cascaded", "state-feedback", "hybrid"):
         s = run(p, "stop-and-hold", controller)
         hold = s["t_s"] >= s["t_s"][-1] - 1.0
-        print(f"stop-and-hold {controller:15s}: mean motor power over the last 1 s {np.mean(s['motor_power_w'][hold]):.2f} W,"
+        power = np.mean(s["motor_power_w"][hold])
+        print(f"stop-and-hold {controller:15s}: mean motor power over the last 1 s {power:.2f} W,"
               f" force {np.mean(s['clamp_force_n'][hold]):.0f} N, hold on {np.mean(s['standstill_hold'][hold]):.0%}")
     for direction, v in (("forward", 12.0), ("backward", -12.0)):
         s = run(p, "step", "open-loop", mu=0.0, voltage_v=v, duration_s=3.0, direction=direction)
