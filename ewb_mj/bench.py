@@ -70,7 +70,8 @@ def _median_times(fns: Sequence[Callable[[], object]], repeats: int) -> list[tup
 
 
 def _clamped_state(p: BrakeParameters) -> tuple[mujoco.MjModel, np.ndarray]:
-    """The model and an integration state with the brake clamped (contacts loaded) at bench speed."""
+    """The model and an integration state with the brake clamped (contacts loaded) at bench speed,
+    the dry-friction bounds set as in a closed-loop step."""
     from .mujoco_plant import compile_model
 
     m = compile_model(p)
@@ -80,6 +81,16 @@ def _clamped_state(p: BrakeParameters) -> tuple[mujoco.MjModel, np.ndarray]:
     d.ctrl[m.actuator("disc_speed").id] = p.bench_disc_speed_rad_s
     d.qvel[m.joint("disc_rotation").dofadr[0]] = p.bench_disc_speed_rad_s
     mujoco.mj_step(m, d, 1500)
+    # The pads' and the screw's dry-friction rows as the loop sets them (mu = 0.4, sliding):
+    # the bare physics solves the same constraints as a closed-loop step.
+    from .native import screw_band
+
+    for sensor, tendon in (("pad_inner_normal_force", "pad_inner_slip"), ("pad_outer_normal_force", "pad_outer_slip")):
+        m.tendon_frictionloss[m.tendon(tendon).id] = 0.4 * d.sensordata[m.sensor(sensor).adr[0]]
+    screw = m.tendon("screw").id
+    load_torque = p.screw_ratio_m_per_rad * (m.tendon_stiffness[screw] * d.ten_length[screw]
+                                             + m.tendon_damping[screw] * d.ten_velocity[screw])
+    m.dof_frictionloss[m.joint("spindle_rotation").dofadr[0]] = screw_band(p)[0] * abs(load_torque)
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     state = np.empty(mujoco.mj_stateSize(m, spec))
     mujoco.mj_getState(m, d, state, spec)
