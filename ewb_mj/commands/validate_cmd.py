@@ -78,5 +78,9 @@ def run(args: argparse.Namespace) -> int:
           f"phase within {s['baseline_phase_error_max_deg_50hz']:.1f} deg (<= 10 deg) up to 50 Hz")
     print(f"  closed-loop force fit >= {s['baseline_closed_loop_force_fit_min_pct']:.1f} % for every controller "
           "and mu (>= 95 %)")
+    print(f"  efficiency screw on its sliding branch (reduced model with eta_f or 1/eta_b): slow poles within "
+          f"{s['efficiency_screw_slow_pole_error_max_pct']:.2f} % (<= 5 %) over "
+          f"{s['efficiency_screw_operating_points']} points; stuck (a hold) the linear model does not apply "
+          f"({s['stuck_screw_slow_pole_error_max_pct']:.0f} %)")
     print(f"  region: {s['region_statement']}")
     return 0 if all(checks.values()) else 1
