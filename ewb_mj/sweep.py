@@ -313,9 +313,10 @@ def _metric_names(scenario: Scenario) -> list[str]:
     """The scalar metrics :func:`summarize` gives for a scenario, in its order."""
     t = np.linspace(1e-4, scenario.duration_s, 16)
     z = np.zeros_like(t)
-    series = {"t_s": t, "clamp_force_n": z, "demand_n": z, "battery_current_a": z, "motor_current_a": z,
-              "motor_power_w": z, "diagnosis_flag": z.astype(bool), "motor_speed_rad_s": z,
-              "wedge_position_m": z, "disc_speed_rad_s": z, "mu": z}
+    from .runner import COLUMNS
+
+    series = {name: z for name in COLUMNS}
+    series.update({"t_s": t, "diagnosis_flag": z.astype(bool)})
     out = summarize(series, scenario)
     return [k for k, v in out.items() if k not in ("segments", "scenario")]
 

@@ -175,3 +175,28 @@ def test_no_stick_slip_cycle_after_a_breakaway(params):
     jitter = normals[window // 2: window // 2 + smooth.size] - smooth
     assert np.max(np.abs(jitter)) / np.mean(normals) < 0.01
     assert abs(series["disc_angle_rad"][-1, 0]) > 0.1  # it did break away
+
+
+def test_batched_plant_parks_as_the_single_plant(params):
+    # The stick states, the load torque and the hold run per member in the batched plant
+    # exactly as in MujocoPlant (same law, same kernel).
+    from ewb_mj.batch_plant import BatchMujocoPlant
+
+    scenario = build_scenario("park", params, load_torque_nm=1500.0, duration_s=0.8)
+    single = run_closed_loop(make_plant("mujoco", params, scenario), make_controller("cascaded", params), scenario,
+                             native=False)
+    batch = BatchMujocoPlant(params, 1, disc_mode="free", seed=0)
+    batched = run_closed_loop(batch, make_controller("cascaded", params), scenario)
+    for name in ("clamp_force_n", "disc_angle_rad", "brake_torque_nm", "standstill_hold"):
+        np.testing.assert_array_equal(batched[name], single[name], err_msg=name)
+
+
+def test_sweep_runs_a_standstill_scenario(tmp_path, capsys):
+    from cli_helpers import run_main
+
+    out = tmp_path / "sweep"
+    rc, err = run_main(["sweep", "--scenario", "park", "--controller", "cascaded", "--mu", "0.4:0.4:1",
+                        "--duration", "0.8", "--out", str(out)], capsys)
+    assert rc == 0, err
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    assert "disc_rotation_from_1s_rad" in header and "clamp_force_end_n" in header
