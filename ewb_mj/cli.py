@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import os
 import signal
 import sys
 from collections.abc import Iterator
@@ -98,7 +99,9 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         with interrupt_signals(), quiet_warnings():
-            return int(args.func(args) or 0)
+            code = int(args.func(args) or 0)
+            sys.stdout.flush()  # a closed pipe shows here, inside the handlers
+            return code
     except UsageError as exc:
         sys.stderr.write(f"ewb-mj {args.command}: error: {exc}\n")
         return 2
@@ -112,6 +115,12 @@ def main(argv: list[str] | None = None) -> int:
         signum = getattr(exc, "signum", signal.SIGINT)
         sys.stderr.write(f"ewb-mj {args.command}: interrupted ({signal.Signals(signum).name})\n")
         return 128 + int(signum)
+    except BrokenPipeError:
+        # The reader went away (``ewb-mj params | head``): nothing left to say, and the
+        # interpreter must not fail flushing stdout on its way out either.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -76,3 +76,16 @@ def test_params_json_si_keys():
     for key in ("wedge_angle_rad", "caliper_stiffness_n_per_m", "screw_lead_m", "supply_voltage_v",
                 "effective_radius_m"):
         assert key in out
+
+
+def test_a_closed_pipe_ends_quietly():
+    # ``ewb-mj params | head``: the reader goes away; no traceback, no "Exception ignored".
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj.cli", "params", "--json"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0
+    assert b"Traceback" not in err and b"Exception ignored" not in err, err
