@@ -66,3 +66,17 @@ def test_checks_leave_a_healthy_run_alone(tmp_path: Path, capsys):
     assert rc == 0, err
     assert json.loads((out / "summary.json").read_text())["complete"] is True
     assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.csv"]
+
+
+def test_a_demand_beyond_the_envelope_is_named_as_the_cause(tmp_path: Path, capsys):
+    # 40 kN at mu = 1: beyond what the 12 V motor holds there (20.2 kN, the closed-form
+    # envelope), so the wedge runs away; the message says so, not "check the stiffness fields".
+    from ewb_mj.params import nominal_parameters
+    from ewb_mj.reduced import max_holdable_force_n
+
+    limit = max_holdable_force_n(nominal_parameters(), 1.0, "forward")
+    rc, err = _main(["simulate", "--scenario", "step", "--demand", "40000", "--mu", "1", "--duration", "0.4",
+                     "--out", str(tmp_path / "run"), "--no-progress"], capsys)
+    assert rc == 3
+    assert "beyond the envelope at mu = 1" in err and f"{limit / 1e3:.1f} kN" in err
+    assert "stiffness" not in err and len(err.strip().splitlines()) == 1

@@ -177,6 +177,24 @@ def simulate(params, scenario: Scenario, controller_name: str, plant_kind: str, 
     return series, _output(params, scenario, controller_name, plant_kind, seed, series, None)
 
 
+def beyond_envelope(params, scenario: Scenario) -> str | None:
+    """The cause of a divergence when the scenario's demand lies beyond the 12 V motor's
+    closed-loop envelope at its mu and direction (:func:`ewb_mj.reduced.max_holdable_force_n`),
+    one phrase; None when it does not (or mu changes during the run)."""
+    from ..reduced import max_holdable_force_n
+
+    if scenario.batch_mu is not None or len(scenario.mu.values) > 1:
+        return None
+    mu = float(scenario.mu.values[0])
+    limit = max_holdable_force_n(params, mu, scenario.direction)
+    peak = max(scenario.demand_n.values)
+    if peak <= limit:
+        return None
+    return (f"the demand {peak / 1e3:g} kN is beyond the envelope at mu = {mu:g}, {scenario.direction}: the 12 V "
+            f"motor holds at most {limit / 1e3:.1f} kN there (ewb-mj statics: max_holdable_force_n), so the "
+            "self-energising wedge ran away; lower the demand")
+
+
 def build_controller(controller_name: str, params, scenario: Scenario, voltage_v: float | None = None):
     """The controller of a run, with the scenario's controller options (e.g. a halved current limit);
     ``voltage_v``: the open-loop controller's voltage, V."""
@@ -340,7 +358,9 @@ def run(args: argparse.Namespace) -> int:
         os.chmod(rrd_tmp, 0o666 & ~umask)  # mkstemp creates 0600
         os.replace(rrd_tmp, args.rerun)
     if diverged is not None:
-        sys.stderr.write(f"ewb-mj simulate: error: {diverged} (partial series written to "
+        cause = beyond_envelope(params, scenario)
+        what = f"{cause}; {diverged.what} at t = {diverged.time_s:.4f} s" if cause else str(diverged)
+        sys.stderr.write(f"ewb-mj simulate: error: {what} (partial series written to "
                          f"{out_dir / next(iter(output.files))})\n")
         return DIVERGED_EXIT_CODE
     _print_summary(output.summary, out_dir)
