@@ -89,3 +89,18 @@ def test_a_closed_pipe_ends_quietly():
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 0
     assert b"Traceback" not in err and b"Exception ignored" not in err, err
+
+
+def test_design_labels_each_gain_with_its_design_and_units(capsys):
+    from controllers.state_feedback import design_state_feedback
+    from ewb_mj.cli import main
+    from ewb_mj.params import nominal_parameters
+
+    assert main(["design"]) == 0
+    text = capsys.readouterr().out
+    p = nominal_parameters()
+    for integral, label in ((False, "without PI:"), (True, "with PI (")):
+        k = design_state_feedback(p, integral=integral).K
+        line = next(line for line in text.splitlines() if line.strip().startswith(label))
+        assert f"{k[0]:.4g} V/m (x_W)" in line and f"{k[4]:.4g} V/A (i_M)" in line, line
+    assert "integral gain k_i" in text and "V/(N s)" in text

@@ -41,10 +41,14 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(dumps(out))
         return 0
-    print("PI state feedback, designed on the reduced model at mu = 1 (sample time 0.1 ms)")
-    print("  Riccati gain K (x_W, v_W, theta_M, omega_M, i_M):", np.array2string(np.array(out["no_pi"]["riccati_gain"]),
-                                                                             precision=4))
-    print(f"  with integral: k_i = {out['pi']['integral_gain_v_per_n_s']:.4g} V/(N s)")
+    units = ("V/m", "V s/m", "V/rad", "V s/rad", "V/A")
+    states = ("x_W", "v_W", "theta_M", "omega_M", "i_M")
+    print("State feedback, designed on the reduced model at mu = 1 (sample time 0.1 ms)")
+    for name, label in (("no_pi", "without PI"), ("pi", "with PI (the integral on the force error)")):
+        gains = ", ".join(f"{k:.4g} {u} ({x})" for k, u, x in zip(out[name]["riccati_gain"], units, states,
+                                                                  strict=True))
+        print(f"  {label}: Riccati gain K = {gains}")
+    print(f"  with PI: integral gain k_i = {out['pi']['integral_gain_v_per_n_s']:.4g} V/(N s)")
     print()
     print("| mu | static gain, no PI | spectral radius, no PI | static gain, with PI | spectral radius, with PI |")
     print("|---|---|---|---|---|")
