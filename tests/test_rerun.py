@@ -215,3 +215,15 @@ def test_record_demo_and_view(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert str(out) in capsys.readouterr().out
     assert main(["record-demo", "--direction", "sideways", "--out", str(out)]) == 2
     assert "--direction" in capsys.readouterr().err
+
+
+def test_view_without_a_display_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "demo.rrd"
+    assert main(["record-demo", "--duration", "0.05", "--out", str(out)]) == 0
+    capsys.readouterr()
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["view", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "no display" in err and len(err.strip().splitlines()) == 1

@@ -64,10 +64,18 @@ def run_view(args: argparse.Namespace) -> int:
     if args.dry_run:
         print(shlex.join(cmd))
         return 0
+    from viz.recorder import viewer_available
+
+    if not viewer_available():
+        raise UsageError(f"no display for the Rerun viewer here (DISPLAY and WAYLAND_DISPLAY are unset): open "
+                         f"{path} on a machine with a display, or see `ewb-mj view --dry-run {path}`")
     try:
-        return subprocess.call(cmd)
+        code = subprocess.call(cmd, stderr=subprocess.DEVNULL)
     except OSError as exc:
         raise UsageError(f"cannot start the Rerun viewer ({exc.strerror})") from None
+    if code != 0:
+        raise UsageError(f"the Rerun viewer could not show {path} (it exited with {code})")
+    return 0
 
 
 def run_record_demo(args: argparse.Namespace) -> int:
