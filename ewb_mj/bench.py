@@ -270,8 +270,33 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
 
     wall, _ = _median_time(closed_loop(p, ctrl, reduced, loop_s), repeats)
     out["reduced"] = {"controller": "cascaded", "realtime_factor": loop_s / wall, "us_per_step": wall / n_loop * 1e6}
+    out["output"] = startup_and_output(p, ctrl, 0.05 if quick else 5.0, repeats)
     out["machine"]["load_average_end"] = os.getloadavg()[0]
     return out
+
+
+def startup_and_output(p: BrakeParameters, controller, duration_s: float, repeats: int) -> dict:
+    """Start-up of the command line (``ewb-mj params --json`` in a fresh interpreter, s) and
+    the time-series writer's speed on a multibody run of ``duration_s`` (rows per second)."""
+    import subprocess
+    import sys
+
+    from .metrics import timeseries_csv
+    from .mujoco_plant import MujocoPlant
+    from .runner import COLUMNS, batch_member, run_closed_loop
+
+    def start() -> None:
+        subprocess.run([sys.executable, "-m", "ewb_mj.cli", "params", "--json"], check=True,
+                       stdout=subprocess.DEVNULL)
+
+    startup, _ = _median_time(start, repeats)
+    scenario = _scenario(p, duration_s, 1)
+    plant = MujocoPlant(p, 1, p.timestep_s, disc_mode=scenario.disc_mode)
+    series = batch_member(run_closed_loop(plant, controller, scenario), 0)
+    timeseries_csv({k: (v[:10] if getattr(v, "ndim", 0) else v) for k, v in series.items()}, COLUMNS)  # warm-up
+    wall, _ = _median_time(lambda: timeseries_csv(series, COLUMNS), repeats)
+    rows = len(series["t_s"])
+    return {"startup_s": startup, "csv_rows": rows, "csv_columns": len(COLUMNS), "csv_rows_per_s": rows / wall}
 
 
 def format_table(r: dict) -> str:
@@ -301,4 +326,8 @@ def format_table(r: dict) -> str:
     red = r["reduced"]
     lines += ["", f"reduced plant ({red['controller']}): {red['realtime_factor']:.3f}x real time, "
                   f"{red['us_per_step']:.1f} us per step"]
+    o = r.get("output")
+    if o:
+        lines += [f"start-up (ewb-mj params --json): {o['startup_s']:.2f} s; timeseries.csv: "
+                  f"{o['csv_rows_per_s'] / 1e6:.2f} million rows of {o['csv_columns']} columns per s"]
     return "\n".join(lines) + "\n"

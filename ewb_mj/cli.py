@@ -95,10 +95,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from .mujoco_plant import SimulationDiverged, quiet_warnings
+    from .divergence import SimulationDiverged
 
+    if getattr(args, "uses_mujoco", True):
+        from .mujoco_plant import quiet_warnings
+
+        warnings = quiet_warnings()
+    else:  # no MuJoCo in this command: do not pay for importing it
+        warnings = contextlib.nullcontext()
     try:
-        with interrupt_signals(), quiet_warnings():
+        with interrupt_signals(), warnings:
             code = int(args.func(args) or 0)
             sys.stdout.flush()  # a closed pipe shows here, inside the handlers
             return code

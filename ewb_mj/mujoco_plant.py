@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 
 from .builder import caliper_mjcf
+from .divergence import SimulationDiverged
 from .native import advance_caliper, pad_friction_forces_n, pad_friction_torque_nm, plant_config, plant_index
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement
@@ -41,25 +42,6 @@ from .plant import BrakePlant, Measurement
 __all__ = ["MujocoPlant", "compile_model", "DISC_MODES", "ModelFileError", "SimulationDiverged", "quiet_warnings"]
 
 DISC_MODES = ("bench", "free")
-
-
-class SimulationDiverged(RuntimeError):  # noqa: N818 - the public name predates the rule
-    """The multibody simulation produced a non-finite or out-of-range state.
-
-    Attributes
-    ----------
-    time_s : simulated time at which the check failed, s (NaN if unknown).
-    what : what diverged, one phrase (e.g. ``"clamp force 3.1e+07 N beyond 2.7e+05 N"``).
-    setting : the setting to change, one phrase (e.g. ``"reduce timestep_s"``).
-    partial_series : the time series recorded up to the failure (set by the runner), or None.
-    """
-
-    def __init__(self, message: str, *, time_s: float = math.nan, what: str = "", setting: str = "") -> None:
-        super().__init__(message)
-        self.time_s = float(time_s)
-        self.what = what or message
-        self.setting = setting
-        self.partial_series: dict | None = None
 
 
 #: Contact penetration beyond which the multibody simulation counts as diverged, m

@@ -31,11 +31,10 @@ from .hold import HoldOptions, StandstillHold
 from .native_loop import native_eligible, run_native
 from .params import BrakeParameters
 from .plant import BrakePlant
-from .scenarios import Scenario
+from .scenarios import PLANT_KINDS, Scenario
 
 __all__ = ["run_closed_loop", "make_plant", "batch_member", "COLUMNS", "PLANT_KINDS"]
 
-PLANT_KINDS = ("mujoco", "linear")
 
 #: Recorded series, in CSV order (``t_s`` first).
 COLUMNS = (

@@ -21,10 +21,13 @@ import numpy as np
 
 from .params import BrakeParameters
 
-__all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "FAULT_SCENARIO_NAMES", "STANDSTILL_SCENARIO_NAMES",
+__all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "PLANT_KINDS", "FAULT_SCENARIO_NAMES",
+           "STANDSTILL_SCENARIO_NAMES",
            "build_scenario", "FAULT_KINDS", "DIRECTIONS"]
 
 DIRECTIONS = ("forward", "backward")
+#: Plants a scenario runs on: the multibody model, the reduced model.
+PLANT_KINDS = ("mujoco", "linear")
 #: Faults the runner can inject (see :class:`Fault`).
 FAULT_KINDS = ("stuck-force-sensor", "noisy-force-sensor", "encoder-dropout", "power-loss", "mu-jump")
 

@@ -104,3 +104,16 @@ def test_design_labels_each_gain_with_its_design_and_units(capsys):
         line = next(line for line in text.splitlines() if line.strip().startswith(label))
         assert f"{k[0]:.4g} V/m (x_W)" in line and f"{k[4]:.4g} V/A (i_M)" in line, line
     assert "integral gain k_i" in text and "V/(N s)" in text
+
+
+def test_params_command_imports_no_physics():
+    # Start-up: a command that simulates nothing loads neither MuJoCo, numba nor scipy
+    # (the bench times it; here the structure is checked, not the clock).
+    import subprocess
+    import sys
+
+    code = ("import sys; from ewb_mj.cli import main; main(['params', '--json']); "
+            "heavy = [m for m in ('mujoco', 'numba', 'scipy') if m in sys.modules]; "
+            "sys.stderr.write(','.join(heavy))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr

@@ -86,12 +86,12 @@ def test_unwritable_out_dir_is_one_line_exit_2_in_a_real_process(tmp_path):
 
 
 def test_failed_run_leaves_no_half_written_file(tmp_path, monkeypatch):
-    from ewb_mj.commands import simulate_cmd
+    from ewb_mj import runner
 
     def boom(*args, **kwargs):
         raise RuntimeError("simulation diverged")
 
-    monkeypatch.setattr(simulate_cmd, "run_closed_loop", boom)
+    monkeypatch.setattr(runner, "run_closed_loop", boom)  # simulate imports it when it runs
     out = tmp_path / "run"
     with pytest.raises(RuntimeError):
         main(["simulate", "--scenario", "step", "--plant", "linear", "--out", str(out), "--no-progress"])

@@ -19,7 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("design", help="state-feedback design: gains, closed-loop static gain against mu")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_params_options(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, uses_mujoco=False)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -22,8 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..runner import PLANT_KINDS, batch_member, make_plant, run_closed_loop
-from ..scenarios import build_scenario
+from ..scenarios import PLANT_KINDS, build_scenario
 from .common import UsageError, add_params_options, params_from_args, prepare_out_dir, write_atomic
 
 __all__ = ["register", "run", "FIGURES"]
@@ -118,6 +117,8 @@ def _cascaded_figure(plt, member: dict, title: str, with_position: bool):
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..runner import batch_member, make_plant, run_closed_loop
+
     params = params_from_args(args)
     if args.plant not in PLANT_KINDS:
         raise UsageError(f"--plant: must be one of {', '.join(PLANT_KINDS)}, got {args.plant!r}")

@@ -15,7 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--template", metavar="FILE.toml", nargs="?", const="-",
                    help="write a commented TOML of the set to FILE (or stdout) to start from")
     add_params_options(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, uses_mujoco=False)
 
 
 def toml_template(params: BrakeParameters) -> str:

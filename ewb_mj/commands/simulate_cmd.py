@@ -27,13 +27,9 @@ import os
 import sys
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..demand import read_demand_csv, with_demand
-from ..faults import assess_faults
-from ..metrics import summarize, timeseries_csv
-from ..mujoco_plant import SimulationDiverged
-from ..runner import COLUMNS, PLANT_KINDS, batch_member, make_plant, run_closed_loop
-from ..scenarios import DIRECTIONS, SCENARIO_NAMES, STANDSTILL_SCENARIO_NAMES, Scenario, build_scenario
+from ..scenarios import DIRECTIONS, PLANT_KINDS, SCENARIO_NAMES, STANDSTILL_SCENARIO_NAMES, Scenario, build_scenario
 from .common import (
     UsageError,
     add_params_options,
@@ -44,6 +40,9 @@ from .common import (
     prepare_out_dir,
     write_atomic,
 )
+
+if TYPE_CHECKING:
+    from ..mujoco_plant import SimulationDiverged
 
 __all__ = ["register", "run", "simulate", "SimulationOutput", "rerun_hook", "check_arguments", "DIVERGED_EXIT_CODE"]
 
@@ -163,6 +162,9 @@ def simulate(params, scenario: Scenario, controller_name: str, plant_kind: str, 
     divergence raises :class:`SimulationDiverged` with ``partial_output`` (a
     :class:`SimulationOutput` of the rows so far) attached.
     """
+    from ..mujoco_plant import SimulationDiverged
+    from ..runner import make_plant, run_closed_loop
+
     if controller is None:
         controller = build_controller(controller_name, params, scenario)
     if plant is None:
@@ -208,6 +210,10 @@ def build_controller(controller_name: str, params, scenario: Scenario, voltage_v
 
 def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, seed: int, series: dict,
             diverged: SimulationDiverged | None) -> SimulationOutput:
+    from ..faults import assess_faults
+    from ..metrics import summarize, timeseries_csv
+    from ..runner import COLUMNS, batch_member
+
     out = SimulationOutput()
     runs = []
     suffix = ".csv" if diverged is None else ".partial.csv"
@@ -245,6 +251,8 @@ def rerun_hook(recorder):
     """``on_sample`` adapter for a :class:`viz.recorder.RerunRecorder`: batch member 0's poses and signals."""
     from viz.recorder import SIGNAL_LABELS
 
+    from ..runner import COLUMNS
+
     names = [n for n in SIGNAL_LABELS if n in COLUMNS]
 
     def hook(t_s: float, plant, row: dict) -> None:
@@ -256,6 +264,9 @@ def rerun_hook(recorder):
 
 def _prepare(args: argparse.Namespace):
     """Validate every input and build the run (nothing written): (params, scenario, controller, plant)."""
+    from ..demand import read_demand_csv, with_demand
+    from ..runner import make_plant
+
     params = params_from_args(args)
     check_arguments(args, params.force_sensor_range_n, params.supply_voltage_v)
     try:
@@ -288,6 +299,8 @@ def _prepare(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..mujoco_plant import SimulationDiverged
+
     params, scenario, controller, plant = _prepare(args)
     out_dir = prepare_out_dir(args.out)
 

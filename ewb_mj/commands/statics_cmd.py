@@ -11,14 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..reduced import (
-    approach_limit_force_n,
-    hold_limit_force_n,
-    max_holdable_force_n,
-    regularised_envelope_force_n,
-    standstill_approach_limit_force_n,
-)
-from ..statics import DIRECTIONS, solve_statics
+from ..scenarios import DIRECTIONS
 from .common import UsageError, add_params_options, dumps, finite_float, params_from_args, prepare_out_dir, write_atomic
 
 TABLE_KEYS = (
@@ -72,6 +65,8 @@ def _check(args: argparse.Namespace, force_range_n: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..statics import solve_statics
+
     params = params_from_args(args)
     _check(args, params.force_sensor_range_n)
     result = solve_statics(params, args.mu, args.direction, args.force, model_path=args.model)
@@ -86,6 +81,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_table(args: argparse.Namespace) -> int:
+    from ..reduced import (
+        approach_limit_force_n,
+        hold_limit_force_n,
+        max_holdable_force_n,
+        regularised_envelope_force_n,
+        standstill_approach_limit_force_n,
+    )
+    from ..statics import solve_statics
+
     params = params_from_args(args)
     out = prepare_out_dir(args.out)
     mus = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]

@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v = sub.add_parser("view", help="open a saved Rerun recording (.rrd) in the Rerun viewer")
     v.add_argument("recording", metavar="FILE.rrd", type=Path, help="recording written with --rerun or record-demo")
     v.add_argument("--dry-run", action="store_true", help="print the viewer command instead of running it")
-    v.set_defaults(func=run_view)
+    v.set_defaults(func=run_view, uses_mujoco=False)
     d = sub.add_parser("record-demo", help="record a short multibody run as a Rerun recording (.rrd)")
     d.add_argument("--direction", default="forward", help="forward | backward braking (wedge to +x | -x)")
     d.add_argument("--out", metavar="FILE.rrd", type=Path, help="recording to write (required unless --spawn)")
