@@ -32,18 +32,37 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-__all__ = ["HoldOptions", "StandstillHold", "standstill_hold", "HOLD_ROWS", "HOLD_CONFIG"]
+__all__ = ["HoldOptions", "StandstillHold", "standstill_hold", "HoldState", "HoldConfig"]
 
-#: Rows of the hold state array (shape (5, B)).
-HOLD_ROWS = ("holding", "timer_s", "held_demand_n", "failed", "timer_force_n")
-_HOLDING, _TIMER, _DEMAND, _FAILED, _TIMER_FORCE = 0, 1, 2, 3, 4
-#: Layout of the hold's config array.
-HOLD_CONFIG = ("sample_time_s", "enter_time_s", "enter_relative", "enter_absolute_n", "exit_relative",
-               "exit_absolute_n", "min_demand_n", "enabled", "settle_relative", "settle_absolute_n")
+
+class HoldState(NamedTuple):
+    """The hold's state per member, arrays of shape (B,) updated in place by the kernel."""
+
+    holding: np.ndarray  # 1.0 while the windings are shorted
+    timer_s: np.ndarray  # time the enter conditions have held, s
+    held_demand_n: np.ndarray  # the demand when the hold began, N
+    failed: np.ndarray  # 1.0 after the pads did not hold the force (until the demand changes)
+    timer_force_n: np.ndarray  # the force reading when the timer started, N
+
+
+class HoldConfig(NamedTuple):
+    """The hold's settings as the kernel reads them (see :class:`HoldOptions`)."""
+
+    sample_time_s: float
+    enter_time_s: float
+    enter_relative: float
+    enter_absolute_n: float
+    exit_relative: float
+    exit_absolute_n: float
+    min_demand_n: float
+    settle_relative: float
+    settle_absolute_n: float
+    enabled: bool
 
 
 @dataclass(frozen=True)
@@ -78,43 +97,42 @@ class HoldOptions:
 
 @numba.njit(cache=True)
 def standstill_hold(state, config, demand_n, force_n, wheel_direction, voltage_v):  # pragma: no cover
-    """One sample of the hold for a batch: update ``state`` (:data:`HOLD_ROWS`) from the
+    """One sample of the hold for a batch: update ``state`` (:class:`HoldState`) from the
     demand, the force reading and the wheel direction, and set ``voltage_v`` to 0 where it
-    holds. Returns the number of members holding."""
-    dt, t_enter, enter_rel, enter_abs, exit_rel, exit_abs, min_demand = (
-        config[0], config[1], config[2], config[3], config[4], config[5], config[6])
-    settle_rel, settle_abs = config[8], config[9]
+    holds (``config``: :class:`HoldConfig`). Returns the number of members holding."""
+    c = config
     holding_count = 0
-    if config[7] == 0.0:
+    if not c.enabled:
         return 0
     for b in range(demand_n.shape[0]):
         demand, force = demand_n[b], force_n[b]
         standstill = wheel_direction[b] == 0.0
-        if state[_FAILED, b] != 0.0 and abs(demand - state[_DEMAND, b]) > exit_abs + exit_rel * demand:
-            state[_FAILED, b] = 0.0  # a new demand: the hold may be tried again
-        if state[_HOLDING, b] != 0.0:
-            band = exit_abs + exit_rel * demand
-            moved = abs(demand - state[_DEMAND, b]) > band
-            if not standstill or moved or abs(force - demand) > band:
-                state[_HOLDING, b] = 0.0
-                state[_TIMER, b] = 0.0
+        exit_band = c.exit_absolute_n + c.exit_relative * demand
+        if state.failed[b] != 0.0 and abs(demand - state.held_demand_n[b]) > exit_band:
+            state.failed[b] = 0.0  # a new demand: the hold may be tried again
+        if state.holding[b] != 0.0:
+            moved = abs(demand - state.held_demand_n[b]) > exit_band
+            if not standstill or moved or abs(force - demand) > exit_band:
+                state.holding[b] = 0.0
+                state.timer_s[b] = 0.0
                 if standstill and not moved and force < demand:
-                    state[_FAILED, b] = 1.0  # the pads did not hold the force
+                    state.failed[b] = 1.0  # the pads did not hold the force
         else:
-            ok = (standstill and state[_FAILED, b] == 0.0 and demand >= min_demand
-                  and abs(force - demand) <= enter_abs + enter_rel * demand)
-            if ok and state[_TIMER, b] > 0.0 and abs(force - state[_TIMER_FORCE, b]) > settle_abs + settle_rel * demand:
+            ok = (standstill and state.failed[b] == 0.0 and demand >= c.min_demand_n
+                  and abs(force - demand) <= c.enter_absolute_n + c.enter_relative * demand)
+            settle_band = c.settle_absolute_n + c.settle_relative * demand
+            if ok and state.timer_s[b] > 0.0 and abs(force - state.timer_force_n[b]) > settle_band:
                 ok = False  # still moving: start again from here
             if ok:
-                if state[_TIMER, b] == 0.0:
-                    state[_TIMER_FORCE, b] = force
-                state[_TIMER, b] += dt
+                if state.timer_s[b] == 0.0:
+                    state.timer_force_n[b] = force
+                state.timer_s[b] += c.sample_time_s
             else:
-                state[_TIMER, b] = 0.0
-            if state[_TIMER, b] >= t_enter - 0.5 * dt:
-                state[_HOLDING, b] = 1.0
-                state[_DEMAND, b] = demand
-        if state[_HOLDING, b] != 0.0:
+                state.timer_s[b] = 0.0
+            if state.timer_s[b] >= c.enter_time_s - 0.5 * c.sample_time_s:
+                state.holding[b] = 1.0
+                state.held_demand_n[b] = demand
+        if state.holding[b] != 0.0:
             voltage_v[b] = 0.0
             holding_count += 1
     return holding_count
@@ -126,15 +144,16 @@ class StandstillHold:
     def __init__(self, batch_size: int, sample_time_s: float, options: HoldOptions | None = None) -> None:
         o = options or HoldOptions()
         self.options = o
-        self.config = np.array([sample_time_s, o.enter_time_s, o.enter_relative, o.enter_absolute_n, o.exit_relative,
-                                o.exit_absolute_n, o.min_demand_n, 1.0 if o.enabled else 0.0, o.settle_relative,
-                                o.settle_absolute_n])
-        self.state = np.zeros((len(HOLD_ROWS), int(batch_size)))
+        self.config = HoldConfig(float(sample_time_s), o.enter_time_s, o.enter_relative, o.enter_absolute_n,
+                                 o.exit_relative, o.exit_absolute_n, o.min_demand_n, o.settle_relative,
+                                 o.settle_absolute_n, bool(o.enabled))
+        b = int(batch_size)
+        self.state = HoldState(*(np.zeros(b) for _ in HoldState._fields))
 
     @property
     def holding(self) -> np.ndarray:
         """Whether each member holds now, shape (B,)."""
-        return self.state[_HOLDING] != 0.0
+        return self.state.holding != 0.0
 
     def apply(self, demand_n: np.ndarray, force_n: np.ndarray, wheel_direction: np.ndarray,
               voltage_v: np.ndarray) -> np.ndarray:

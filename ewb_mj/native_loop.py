@@ -142,7 +142,7 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
             r[12], r[13] = qvel[disc_v], direction_r[0]
             r[14], r[15], r[16] = demand[0], trajectory_n[0], 1.0 if diagnosis_flag[0] else 0.0
             r[17], r[18], r[19] = mu, qpos[disc_q], load_steps[k]
-            r[20] = hold_state[0, 0]
+            r[20] = hold_state.holding[0]
             row += 1
     return n, row, 0, u
 
