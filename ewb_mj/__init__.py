@@ -15,8 +15,9 @@ import sys
 from pathlib import Path
 
 #: The source files whose numba kernels call one another.
-_KERNEL_SOURCES = ("ewb_mj/native.py", "ewb_mj/native_loop.py", "controllers/cascaded.py",
-                   "controllers/trajectory.py", "controllers/state_feedback.py", "controllers/hybrid.py")
+_KERNEL_SOURCES = ("ewb_mj/native.py", "ewb_mj/native_loop.py", "ewb_mj/hold.py", "controllers/cascaded.py",
+                   "controllers/trajectory.py", "controllers/state_feedback.py", "controllers/hybrid.py",
+                   "controllers/open_loop.py")
 
 
 def _kernel_cache_dir() -> Path:
