@@ -5,9 +5,11 @@
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 from .base import BrakeController
 
-__all__ = ["BrakeController", "CONTROLLER_NAMES", "FORCE_CONTROLLER_NAMES", "make_controller"]
+__all__ = ["BrakeController", "REGISTRY", "CONTROLLER_NAMES", "FORCE_CONTROLLER_NAMES", "make_controller"]
 
 #: Registry: name -> "module:factory". Factories take (params, base_period_s, **options).
 _REGISTRY: dict[str, str] = {
@@ -18,6 +20,8 @@ _REGISTRY: dict[str, str] = {
     "open-loop": "controllers.open_loop:make_open_loop",
 }
 
+#: The registry, public and read-only: name -> ``"module:factory"``.
+REGISTRY = MappingProxyType(_REGISTRY)
 CONTROLLER_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 #: The force controllers (every name but the open-loop voltage source): the tables' rows.
 FORCE_CONTROLLER_NAMES: tuple[str, ...] = tuple(n for n in _REGISTRY if n != "open-loop")

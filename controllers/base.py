@@ -23,7 +23,18 @@ __all__ = ["BrakeController"]
 
 
 class BrakeController(ABC):
-    """Base class of the brake controllers.
+    """Base class of the brake controllers: the whole contract the loops use.
+
+    A controller implements :meth:`update`; everything else has a default here:
+
+    * :meth:`reset` (every state cleared for a batch), :meth:`start` (the first
+      measurement, before the first update), :meth:`set_trajectory_mode` (the
+      scenario's ``"comfort"`` or ``"abs"``; ignored without a trajectory generator);
+    * :attr:`current_demand_a` (the inner loop's current demand, NaN without one);
+    * :meth:`native_parts` (a compiled base sample for :mod:`ewb_mj.native_loop`, or None:
+      the Python loop runs the controller) and :attr:`sample_index` (the next base sample);
+    * :meth:`linear_margin` (the stability margin of its linearised closed loop, for the
+      sweeps' verdict; ``(nan, "none", None)`` when it has no linear analysis).
 
     Attributes set by :meth:`update` for logging (arrays of shape ``(B,)``):
     ``trajectory_n`` (the trajectory generator's output, N),
@@ -50,6 +61,27 @@ class BrakeController(ABC):
         self.trajectory_n = np.zeros(self.batch_size)
         self.diagnosis_flag = np.zeros(self.batch_size, dtype=bool)
         self.diagnosis_time_s = np.full(self.batch_size, np.nan)
+
+    def start(self, measurement: Measurement) -> None:  # noqa: B027 - optional hook, nothing by default
+        """Initialise from the first measurement (called once, before the first update)."""
+
+    def set_trajectory_mode(self, mode: str) -> None:  # noqa: B027 - optional hook, nothing by default
+        """Switch the trajectory generator (``"comfort"`` or ``"abs"``); nothing without one."""
+
+    @property
+    def current_demand_a(self) -> np.ndarray:
+        """The current demand of the controller's inner loop, A, shape (B,); NaN without one."""
+        return np.full(self.batch_size, np.nan)
+
+    def native_parts(self):
+        """The compiled base sample (:class:`ewb_mj.native_loop.NativeParts`), or None: a
+        controller without one runs in the Python loop."""
+        return None
+
+    def linear_margin(self, params, mu: float, direction: str, force_n: float) -> tuple[float, str, bool | None]:
+        """Stability margin of the closed loop linearised on the reduced model at an operating
+        point: ``(value, kind, stable)``; ``(nan, "none", None)`` without a linear analysis."""
+        return float("nan"), "none", None
 
     @abstractmethod
     def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:

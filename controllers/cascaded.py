@@ -538,6 +538,13 @@ class CascadedController(BrakeController):
         self._force_state[_SIGN] = np.where(direction < 0, -1.0, 1.0)
         self._initialised = True
 
+    def linear_margin(self, params: BrakeParameters, mu: float, direction: str,
+                      force_n: float) -> tuple[float, str, bool | None]:
+        """The largest real part of the cascade's closed-loop poles on the reduced model, rad/s
+        (:func:`closed_loop_poles`): stable below 0."""
+        top = float(np.max(closed_loop_poles(params, mu, direction, force_n, self.options).real))
+        return top, "max_pole_real_rad_s", bool(top < 0.0)
+
     def native_parts(self) -> NativeParts:
         """The compiled cascade for :mod:`ewb_mj.native_loop`."""
         return NativeParts(cascaded_step, cascaded_closed_loop, self.inner_arrays(), self.trajectory_n,

@@ -22,7 +22,7 @@ import numpy as np
 
 from ewb_mj.native_loop import NativeParts, run_steps
 from ewb_mj.params import BrakeParameters
-from ewb_mj.plant import Measurement
+from ewb_mj.plant import Measurement  # noqa: F401 - the update's argument type
 
 from .base import BrakeController
 
@@ -66,16 +66,11 @@ class OpenLoopController(BrakeController):
             raise ValueError(f"voltage: must be in [-{supply:g}, {supply:g}] V (the supply), got {voltage_v!r}")
         self.voltage_v = float(voltage_v)
         self._voltage = np.array([self.voltage_v])
-        self.current_demand_a = np.zeros(0)
         self.sample_index = 0
 
     def reset(self, batch_size: int) -> None:
         super().reset(batch_size)
-        self.current_demand_a = np.full(self.batch_size, np.nan)
         self.sample_index = 0
-
-    def start(self, measurement: Measurement) -> None:
-        """Nothing to initialise from the first measurement."""
 
     def _arrays(self) -> tuple:
         return (self._voltage, self.trajectory_n)
@@ -85,7 +80,7 @@ class OpenLoopController(BrakeController):
         voltage = np.empty(b)
         open_loop_step(self.sample_index, float(t_s), self._arrays(),
                        np.broadcast_to(np.asarray(demand_n, dtype=float), (b,)).copy(), np.zeros(b), np.zeros(b),
-                       np.zeros(b), np.zeros(b), voltage, self.current_demand_a)
+                       np.zeros(b), np.zeros(b), voltage, np.empty(b))
         self.sample_index += 1
         return voltage
 

@@ -519,6 +519,14 @@ class StateFeedbackController(BrakeController):
         """``(integral, saturated, gains)`` of a current loop after the regulator (none here: unused)."""
         return self._no_current_loop
 
+    def linear_margin(self, params: BrakeParameters, mu: float, direction: str,
+                      force_n: float) -> tuple[float, str, bool | None]:
+        """The spectral radius of the discrete closed loop (observer included) of the design for
+        the direction, on the reduced model (:func:`closed_loop_static_gain`): stable below 1."""
+        design = self.designs[1 if direction == "forward" else -1]
+        rho = float(closed_loop_static_gain(params, design, [mu], force_n)[0, 1])
+        return rho, "spectral_radius", bool(rho < 1.0)
+
     def native_parts(self) -> NativeParts:
         """The compiled base sample for :mod:`ewb_mj.native_loop`."""
         return NativeParts(state_feedback_step, state_feedback_closed_loop, self.inner_arrays(), self.trajectory_n,

@@ -153,7 +153,7 @@ def native_eligible(plant, controller, scenario, *, on_sample=None) -> bool:
     no faults and no fail-safe in the scenario, healthy sensors, no ``on_sample`` hook."""
     from .mujoco_plant import MujocoPlant
 
-    return (type(plant) is MujocoPlant and plant.batch_size == 1 and hasattr(controller, "native_parts")
+    return (type(plant) is MujocoPlant and plant.batch_size == 1 and controller.native_parts() is not None
             and not scenario.faults and not scenario.fail_safe and on_sample is None and plant.sensors.healthy
             and bool(np.all(plant.available_voltage_v == plant.params.supply_voltage_v)))
 

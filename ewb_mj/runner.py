@@ -178,8 +178,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     if hasattr(plant, "clear_faults"):
         plant.clear_faults()
     controller.reset(b)
-    if hasattr(controller, "set_trajectory_mode"):
-        controller.set_trajectory_mode(scenario.trajectory_mode)
+    controller.set_trajectory_mode(scenario.trajectory_mode)
     plant.set_disc_speed(scenario.disc_speed_rad_s(0.0))
     injector = FaultInjector(scenario, plant.params, fail_safe)
     state: dict = {"faults": injector, "disc_target": scenario.disc_speed_rad_s(0.0),
@@ -201,7 +200,6 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                    or len(scenario.load_torque_nm.times_s) > 1)
     demand_value = None
     demand = np.zeros(b)
-    nan_current = np.full(b, np.nan)
     failsafe = scenario.fail_safe
     supervisor = StandstillHold(b, dt, hold)
     if native and native_eligible(plant, controller, scenario, on_sample=on_sample):
@@ -255,7 +253,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                 "motor_angle_measured_rad": measurement.motor_angle_rad,
                 "motor_speed_rad_s": x[:, 3],
                 "motor_current_a": x[:, 4],
-                "motor_current_demand_a": getattr(controller, "current_demand_a", nan_current),
+                "motor_current_demand_a": controller.current_demand_a,
                 "motor_voltage_v": u,
                 "motor_power_w": power,
                 "battery_current_a": battery,

@@ -329,24 +329,13 @@ def result_columns(spec: CampaignSpec) -> list[str]:
 
 def linear_margin(controller, params: BrakeParameters, mu: float, direction: str,
                   force_n: float) -> tuple[float, str, bool | None]:
-    """Stability margin of the linearised closed loop: ``(value, kind, stable)``; see the module docstring."""
+    """Stability margin of the linearised closed loop: ``(value, kind, stable)``, the
+    controller's own :meth:`~controllers.base.BrakeController.linear_margin`; see the module
+    docstring. A design that fails there is ``(nan, "failed", None)``."""
     try:
-        designs = getattr(controller, "designs", None)
-        if designs is not None:
-            design = designs[1 if direction == "forward" else -1]
-            from controllers.state_feedback import closed_loop_static_gain
-
-            rho = float(closed_loop_static_gain(params, design, [mu], force_n)[0, 1])
-            return rho, "spectral_radius", bool(rho < 1.0)
-        if getattr(controller, "name", "") == "cascaded":
-            from controllers.cascaded import closed_loop_poles
-
-            poles = closed_loop_poles(params, mu, direction, force_n, getattr(controller, "options", None))
-            top = float(np.max(poles.real))
-            return top, "max_pole_real_rad_s", bool(top < 0.0)
+        return controller.linear_margin(params, mu, direction, force_n)
     except (np.linalg.LinAlgError, ValueError):
         return math.nan, "failed", None
-    return math.nan, "none", None
 
 
 def _operating_force(scenario: Scenario) -> float:

@@ -200,3 +200,20 @@ def test_sweep_runs_a_standstill_scenario(tmp_path, capsys):
     assert rc == 0, err
     header = (out / "results.csv").read_text().splitlines()[0].split(",")
     assert "disc_rotation_from_1s_rad" in header and "clamp_force_end_n" in header
+
+
+def test_a_plain_python_controller_needs_only_update(params):
+    # The controller contract (controllers.base): a subclass with nothing but update() runs
+    # in the Python loop with the base's defaults; 12 V at mu = 0 stalls at the approach limit.
+    from controllers.base import BrakeController
+
+    class TwelveVolts(BrakeController):
+        def update(self, t_s, demand_n, measurement):
+            return np.full(self.batch_size, 12.0)
+
+    ctrl = TwelveVolts(1e-4)
+    assert ctrl.native_parts() is None and ctrl.linear_margin(params, 0.0, "forward", 1e4)[1] == "none"
+    scenario = build_scenario("step", params, mu=0.0, duration_s=1.5)
+    series = run_closed_loop(make_plant("mujoco", params, scenario), ctrl, scenario)
+    assert np.all(np.isnan(series["motor_current_demand_a"]))
+    assert series["clamp_force_n"][-1, 0] == pytest.approx(approach_limit_force_n(params, 0.0, "forward"), rel=0.03)
