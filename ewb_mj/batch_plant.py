@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
+from .divergence import CHECK_INTERVAL_S, FORCE_LIMIT_FACTOR
 from .mujoco_plant import DISC_MODES, SimulationDiverged, compile_model
 from .native import batch_friction_laws, pad_friction_forces_n, plant_config, plant_index
 from .params import BrakeParameters
@@ -57,11 +58,6 @@ SHARED_FIELDS = (
 #: ``freeze``: the diverged simulations stop where they were and are flagged in ``diverged``.
 DIVERGE_MODES = ("raise", "freeze")
 
-# MuJoCo warnings after which a simulation's state is no longer the physics (it was reset).
-#: Clamp force beyond which a simulation counts as diverged, in sensor ranges (as MujocoPlant).
-FORCE_LIMIT_FACTOR = 3.0
-#: Simulated time between the clamp-force checks, s.
-CHECK_INTERVAL_S = 0.01
 
 
 def batch_key(p: BrakeParameters) -> tuple:

@@ -5,7 +5,16 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["SimulationDiverged"]
+__all__ = ["SimulationDiverged", "PENETRATION_LIMIT_M", "FORCE_LIMIT_FACTOR", "CHECK_INTERVAL_S"]
+
+#: Contact penetration beyond which the multibody simulation counts as diverged, m
+#: (the stiff pad and flank contacts penetrate about 1e-7 m at 10 kN).
+PENETRATION_LIMIT_M = 1e-4
+#: Clamp force beyond which a simulation counts as diverged, in units of the sensor range.
+FORCE_LIMIT_FACTOR = 3.0
+#: Simulated time between the full divergence checks (penetration, clamp force), s; every
+#: loop and plant checks at this interval.
+CHECK_INTERVAL_S = 0.01
 
 
 class SimulationDiverged(RuntimeError):  # noqa: N818 - the public name predates the rule

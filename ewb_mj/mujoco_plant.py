@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 
 from .builder import caliper_mjcf
-from .divergence import SimulationDiverged
+from .divergence import CHECK_INTERVAL_S, FORCE_LIMIT_FACTOR, PENETRATION_LIMIT_M, SimulationDiverged
 from .native import advance_caliper, pad_friction_forces_n, pad_friction_torque_nm, plant_config, plant_index
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement
@@ -44,13 +44,6 @@ __all__ = ["MujocoPlant", "compile_model", "DISC_MODES", "ModelFileError", "Simu
 DISC_MODES = ("bench", "free")
 
 
-#: Contact penetration beyond which the multibody simulation counts as diverged, m
-#: (the stiff pad and flank contacts penetrate about 1e-7 m at 10 kN).
-PENETRATION_LIMIT_M = 1e-4
-#: Clamp force beyond which it counts as diverged, in units of the sensor range.
-FORCE_LIMIT_FACTOR = 3.0
-#: Simulated time between the penetration and force checks, s.
-CHECK_INTERVAL_S = 0.01
 
 _WARNING_NAMES = {int(w): n.removeprefix("mjWARN_") for n, w in mujoco.mjtWarning.__members__.items()
                   if n != "mjNWARNING"}
@@ -303,11 +296,7 @@ class MujocoPlant(BrakePlant):
 
     @property
     def clamp_force_n(self) -> np.ndarray:
-        defl = self.caliper_deflection_m
-        p = self.params
-        if p.caliper_stiffness_law == "linear":
-            return p.caliper_stiffness_n_per_m * defl
-        return p.caliper_k1_n_per_m * defl + p.caliper_k3_n_per_m3 * defl**3
+        return self.params.caliper_force_n(self.caliper_deflection_m)
 
     @property
     def pad_friction_n(self) -> np.ndarray:

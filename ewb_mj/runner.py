@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .divergence import CHECK_INTERVAL_S
 from .faults import FailSafeRelease, FaultInjector
 from .hold import HoldOptions, StandstillHold
 from .native_loop import native_eligible, run_native
@@ -211,7 +212,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
             raise
         out["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
         return out
-    check_every = max(1, int(round(0.01 / dt)))
+    check_every = max(1, int(round(CHECK_INTERVAL_S / dt)))
     for k in range(n_steps):
         t = k * dt
         if varying:

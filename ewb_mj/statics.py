@@ -80,6 +80,10 @@ class RigServo:
         else:
             self.approach_efficiency = 1.0 / p.screw_efficiency_driving if drives else p.screw_efficiency_backdriving
 
+    def target_n(self, t_s: float) -> float:
+        """The force the ramp asks for at ``t_s``, N (the demand once the ramp is done)."""
+        return (0.5 - 0.5 * math.cos(math.pi * min(1.0, t_s / self.ramp_time_s))) * self.clamp_force_n
+
     def voltage(self, t_s: float, plant: MujocoPlant) -> float:
         """Voltage command at time ``t_s`` for the plant's first simulation, V."""
         p = self.p

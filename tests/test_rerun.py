@@ -21,7 +21,7 @@ from ewb_mj.cli import main
 from ewb_mj.meshes import part_meshes
 from ewb_mj.mujoco_plant import MujocoPlant
 from ewb_mj.params import nominal_parameters
-from viz.demo import MotorAngleServo
+from ewb_mj.statics import RigServo
 from viz.recorder import RerunRecorder
 
 P = nominal_parameters()
@@ -49,7 +49,7 @@ def _simulate(direction: str, out: Path) -> tuple[Path, Path, Path]:
     plant = MujocoPlant(P, batch_size=1, control_period_s=dt)
     plant.set_friction(MU)
     plant.set_disc_speed((1 if direction == "forward" else -1) * P.bench_disc_speed_rad_s)
-    servo = MotorAngleServo(P, MU, direction, FORCE_N, ramp_time_s=0.1)
+    servo = RigServo(P, MU, direction, FORCE_N, ramp_time_s=0.1)
     m, d = plant.model, plant.data[0]
     qx, qdisc = m.joint("wedge_x").qposadr[0], m.joint("disc_rotation").qposadr[0]
     with (RerunRecorder(rrd, P, m, exaggeration=EXAGGERATION) as rec, frames_csv.open("w", newline="") as ff,
@@ -66,7 +66,7 @@ def _simulate(direction: str, out: Path) -> tuple[Path, Path, Path]:
                 frames.writerow([repr(t), repr(float(d.qpos[qx])), repr(float(d.qpos[qdisc])), repr(force)])
             rec.log_scalars(t, {"clamp_force_n": force, "motor_current_a": float(x[4])})
             signals.writerow([repr(t), repr(force), repr(float(x[4]))])
-            plant.step(servo.voltage(t, x, force, dt))
+            plant.step(servo.voltage(t, plant))
     return rrd, frames_csv, signals_csv
 
 

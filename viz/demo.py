@@ -17,56 +17,13 @@ import numpy as np
 
 from ewb_mj.mujoco_plant import MujocoPlant
 from ewb_mj.params import BrakeParameters
-from ewb_mj.reduced import static_operating_point
+from ewb_mj.statics import RigServo
 
 from .recorder import RerunRecorder
 
-__all__ = ["record_open_loop_demo", "DemoResult", "MotorAngleServo", "DIRECTIONS"]
+__all__ = ["record_open_loop_demo", "DemoResult", "DIRECTIONS"]
 
 DIRECTIONS = ("forward", "backward")
-
-
-class MotorAngleServo:
-    """Rig servo: PD on the motor angle about the static angle of the ramped force target.
-
-    An integral on the clamp-force error trims the angle reference; the static
-    screw torque is fed forward as voltage.
-
-    Parameters
-    ----------
-    params : the parameter set.
-    mu : friction coefficient the static operating point is computed for.
-    direction : ``"forward"`` or ``"backward"``.
-    clamp_force_n : force to reach, N.
-    ramp_time_s : time of the linear ramp from 0 to the force, s.
-    """
-
-    KP_V_PER_RAD = 20.0
-    KD_V_S_PER_RAD = 0.025
-    KI_RAD_PER_N_S = 0.01
-
-    def __init__(self, params: BrakeParameters, mu: float, direction: str, clamp_force_n: float,
-                 ramp_time_s: float) -> None:
-        self.p = params
-        self.sign = 1 if direction == "forward" else -1
-        self.force_n = clamp_force_n
-        self.ramp_time_s = ramp_time_s
-        self.op = static_operating_point(params, mu, direction, clamp_force_n)
-        self.integral_rad = 0.0
-
-    def target_n(self, t_s: float) -> float:
-        """Ramped force target at ``t_s``, N."""
-        return min(1.0, t_s / self.ramp_time_s) * self.force_n
-
-    def voltage(self, t_s: float, state: np.ndarray, clamp_force_n: float, dt_s: float) -> float:
-        """Motor voltage for the true state ``(x_W, v_W, theta_M, omega_M, i_M)``, V."""
-        p = self.p
-        frac = min(1.0, t_s / self.ramp_time_s)
-        self.integral_rad += self.sign * self.KI_RAD_PER_N_S * (frac * self.force_n - clamp_force_n) * dt_s
-        theta_ref = frac * self.op["motor_angle_rad"] + self.integral_rad
-        tau_ff = frac * self.op["spindle_force_axial_n"] * p.screw_ratio_m_per_rad
-        return (p.motor_resistance_ohm * tau_ff / p.motor_torque_constant_nm_per_a
-                + self.KP_V_PER_RAD * (theta_ref - state[2]) - self.KD_V_S_PER_RAD * state[3])
 
 
 @dataclass
@@ -124,7 +81,7 @@ def record_open_loop_demo(path: Path | None, params: BrakeParameters, direction:
     plant = MujocoPlant(params, batch_size=1, control_period_s=dt)
     plant.set_friction(mu)
     plant.set_disc_speed((1 if direction == "forward" else -1) * params.bench_disc_speed_rad_s)
-    servo = MotorAngleServo(params, mu, direction, clamp_force_n, ramp_time_s=0.4 * duration_s)
+    servo = RigServo(params, mu, direction, clamp_force_n, ramp_time_s=0.4 * duration_s)
     model, data = plant.model, plant.data[0]
     rod_q = model.joint("rod_swing").qposadr[0]
     frames_t: list[float] = []
@@ -165,7 +122,7 @@ def record_open_loop_demo(path: Path | None, params: BrakeParameters, direction:
                     sig.setdefault(k, []).append(v)
             if i == n_steps:
                 break
-            u = servo.voltage(t, x, float(plant.clamp_force_n[0]), dt)
+            u = servo.voltage(t, plant)
             meas = plant.step(u)
     size = path.stat().st_size if path is not None and Path(path).exists() else 0
     return DemoResult(path=None if path is None else Path(path), frame_time_s=np.array(frames_t),
