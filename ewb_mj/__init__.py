@@ -3,8 +3,9 @@
 The compiled kernels (numba, :mod:`ewb_mj.native`, :mod:`ewb_mj.native_loop` and the
 controllers') are cached on disk. numba invalidates a cached function only when its
 own file changes, not when a function it calls from another file does, so the cache
-lives in a folder named after a hash of all the files with kernels: any change to
-any of them starts a fresh cache. A ``NUMBA_CACHE_DIR`` set by the user is left alone.
+lives in a folder named after a hash of all the files with kernels and of the
+mujoco and numba versions: any change to any of them starts a fresh cache. A
+``NUMBA_CACHE_DIR`` set by the user is left alone.
 """
 
 from __future__ import annotations
@@ -25,6 +26,13 @@ def _kernel_cache_dir() -> Path:
     package's folder is not writable (a system-wide install)."""
     package = Path(__file__).resolve().parent
     digest = hashlib.sha256()
+    # The kernels call libmujoco's mj_step and step its structs: a new MuJoCo is a new cache.
+    try:
+        from importlib.metadata import version
+
+        digest.update(f"mujoco {version('mujoco')} numba {version('numba')}".encode())
+    except Exception:  # noqa: BLE001 - metadata missing (a vendored copy): the sources alone key it
+        pass
     for name in _KERNEL_SOURCES:
         path = package.parent / name
         digest.update(path.read_bytes() if path.is_file() else name.encode())
