@@ -38,7 +38,7 @@ NOMINAL = nominal_parameters()
 _main = run_main
 
 
-def _simulate(extra: list[str], out: Path, capsys, *, plant: str = "linear", controller: str = "state-feedback",
+def _simulate(extra: list[str], out: Path, capsys, *, plant: str = "reduced", controller: str = "state-feedback",
               duration: str = "0.03") -> tuple[int, str]:
     return _main(["simulate", "--scenario", "step", "--plant", plant, "--controller", controller, "--duration",
                   duration, "--out", str(out), "--no-progress", *extra], capsys)
@@ -179,7 +179,7 @@ def test_demand_file_replaces_the_scenario_demand(tmp_path, capsys):
     path = tmp_path / "demand.csv"
     path.write_text("t_s,demand_n\n0,0\n0.01,0\n0.01,3000\n0.04,3000\n")
     out = tmp_path / "run"
-    rc, err = _main(["simulate", "--scenario", "step", "--plant", "linear", "--out", str(out), "--no-progress",
+    rc, err = _main(["simulate", "--scenario", "step", "--plant", "reduced", "--out", str(out), "--no-progress",
                      "--demand-file", str(path)], capsys)
     assert rc == 0, err
     series = read_timeseries_csv(out / "timeseries.csv")
@@ -197,10 +197,10 @@ def test_bad_model_file_is_refused(tmp_path, capsys):
     other.write_text("<mujoco><worldbody><geom type='sphere' size='0.1'/></worldbody></mujoco>")
     for path, needle in ((broken, "does not compile"), (other, "not an ewb caliper model"),
                          (tmp_path / "none.xml", "no such model file")):
-        rc, err = _simulate(["--model", str(path)], tmp_path / "never", capsys, plant="mujoco")
+        rc, err = _simulate(["--model", str(path)], tmp_path / "never", capsys, plant="multibody")
         line = _one_line(err)
         assert rc == 2 and str(path) in line and needle in line, line
-    rc, err = _simulate(["--model", str(other)], tmp_path / "never", capsys, plant="linear")
+    rc, err = _simulate(["--model", str(other)], tmp_path / "never", capsys, plant="reduced")
     assert rc == 2 and "--model" in _one_line(err)
     assert not (tmp_path / "never").exists()
 
@@ -283,7 +283,7 @@ def test_valid_inputs_give_a_finite_run_or_a_clear_error(capsys, fields, demand,
         params, csv, out = tmp / "p.toml", tmp / "d.csv", tmp / "out"
         params.write_text(_toml(fields) if fields else "wedge_mass_kg = 0.5\n")
         csv.write_text("t_s,demand_n\n" + "".join(f"{t!r},{f!r}\n" for t, f in demand))
-        rc, err = _main(["simulate", "--scenario", "step", "--plant", "linear", "--controller", "state-feedback",
+        rc, err = _main(["simulate", "--scenario", "step", "--plant", "reduced", "--controller", "state-feedback",
                          "--mu", repr(mu), "--direction", direction, "--duration", "0.03", "--params", str(params),
                          "--demand-file", str(csv), "--out", str(out), "--no-progress"], capsys)
         _check_outcome(rc, err, out)
@@ -321,7 +321,7 @@ def test_valid_parameters_on_the_multibody_plant(capsys, fields, mu):
         tmp = Path(tmp)
         params, out = tmp / "p.toml", tmp / "out"
         params.write_text(_toml(fields) if fields else "wedge_mass_kg = 0.5\n")
-        rc, err = _main(["simulate", "--scenario", "step", "--plant", "mujoco", "--controller", "state-feedback",
+        rc, err = _main(["simulate", "--scenario", "step", "--plant", "multibody", "--controller", "state-feedback",
                          "--mu", repr(mu), "--duration", "0.02", "--params", str(params), "--out", str(out),
                          "--no-progress"], capsys)
         _check_outcome(rc, err, out)
@@ -345,7 +345,7 @@ def test_write_atomic_leaves_no_temporary_file_when_interrupted(tmp_path, monkey
 def test_signal_during_simulate_leaves_no_partial_file(tmp_path, signum, code):
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj.cli", "simulate", "--scenario", "step", "--plant", "linear",
+    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj.cli", "simulate", "--scenario", "step", "--plant", "reduced",
                              "--duration", "30", "--out", str(out), "--no-progress"], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -367,7 +367,7 @@ def test_same_inputs_and_seed_give_bit_identical_outputs(tmp_path, capsys):
     runs = []
     for i in range(2):
         out = tmp_path / f"run{i}"
-        rc, err = _main(["simulate", "--scenario", "sensor-noisy", "--plant", "mujoco", "--controller", "cascaded",
+        rc, err = _main(["simulate", "--scenario", "sensor-noisy", "--plant", "multibody", "--controller", "cascaded",
                          "--duration", "0.3", "--seed", "7", "--out", str(out), "--no-progress"], capsys)
         assert rc == 0, err
         runs.append(((out / "timeseries.csv").read_bytes(), (out / "summary.json").read_bytes()))

@@ -28,7 +28,7 @@ def test_divergence_stops_with_a_message_and_a_partial_series(tmp_path: Path, ca
     out = tmp_path / "run"
     out.mkdir()
     (out / "timeseries.csv").write_text("stale complete series of an earlier run\n")
-    rc, err = _main(["simulate", "--scenario", "step", "--plant", "mujoco", "--duration", "0.15", "--set", setting,
+    rc, err = _main(["simulate", "--scenario", "step", "--plant", "multibody", "--duration", "0.15", "--set", setting,
                      "--out", str(out), "--no-progress"], capsys)
     assert rc == 3
     lines = err.strip().splitlines()
@@ -61,7 +61,7 @@ def test_mujoco_warning_is_divergence(params):
 
 def test_checks_leave_a_healthy_run_alone(tmp_path: Path, capsys):
     out = tmp_path / "run"
-    rc, err = _main(["simulate", "--scenario", "step-40kN", "--plant", "mujoco", "--duration", "0.3", "--out",
+    rc, err = _main(["simulate", "--scenario", "step-40kN", "--plant", "multibody", "--duration", "0.3", "--out",
                      str(out), "--no-progress"], capsys)
     assert rc == 0, err
     assert json.loads((out / "summary.json").read_text())["complete"] is True

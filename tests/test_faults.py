@@ -64,7 +64,7 @@ def test_fault_is_survived_or_diagnosed(params, controllers, name, controller):
 
 def test_simulate_summary_says_what_the_fault_did(tmp_path, capsys):
     out = tmp_path / "run"
-    rc = main(["simulate", "--scenario", "power-loss", "--fail-safe", "--plant", "mujoco", "--duration", "0.35",
+    rc = main(["simulate", "--scenario", "power-loss", "--fail-safe", "--plant", "multibody", "--duration", "0.35",
                "--out", str(out), "--no-progress"])
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -72,5 +72,5 @@ def test_simulate_summary_says_what_the_fault_did(tmp_path, capsys):
     assert fault["kind"] == "power-loss" and fault["fail_safe"] is True and summary["scenario"]["fail_safe"] is True
     assert fault["release_time_s"] < 0.05 and fault["ok"] is True and "below 5 %" in fault["outcome"]
     assert "fault power-loss" in capsys.readouterr().out
-    assert main(["simulate", "--scenario", "step", "--fail-safe", "--plant", "linear",
+    assert main(["simulate", "--scenario", "step", "--fail-safe", "--plant", "reduced",
                  "--out", str(tmp_path / "x")]) == 2

@@ -29,7 +29,7 @@ _main = run_main
 
 def test_simulate_writes_timeseries_and_summary(tmp_path, capsys):
     out = tmp_path / "run"
-    rc = main(["simulate", "--scenario", "step", "--controller", "cascaded", "--plant", "linear", "--mu", "0.4",
+    rc = main(["simulate", "--scenario", "step", "--controller", "cascaded", "--plant", "reduced", "--mu", "0.4",
                "--direction", "forward", "--out", str(out), "--demand", "8000", "--duration", "0.25", "--seed", "3",
                "--no-progress"])
     assert rc == 0
@@ -44,12 +44,12 @@ def test_simulate_writes_timeseries_and_summary(tmp_path, capsys):
     assert summary["scenario"]["name"] == "step" and summary["seed"] == 3
     assert summary["scenario"]["step_to_n"] == 8000
     assert abs(series["clamp_force_n"][-1] - 8000) < 300
-    assert "step: cascaded on the linear plant" in capsys.readouterr().out
+    assert "step: cascaded on the reduced plant" in capsys.readouterr().out
 
 
 def test_mu_sweep_writes_one_csv_per_mu(tmp_path):
     out = tmp_path / "sweep"
-    assert main(["simulate", "--scenario", "mu-sweep", "--plant", "linear", "--out", str(out), "--duration", "0.1",
+    assert main(["simulate", "--scenario", "mu-sweep", "--plant", "reduced", "--out", str(out), "--duration", "0.1",
                  "--no-progress"]) == 0
     names = sorted(p.name for p in out.iterdir())
     assert names == ["summary.json"] + [f"timeseries_mu{mu:.2f}.csv" for mu in (0.0, 0.25, 0.5, 0.75, 1.0)]
@@ -79,7 +79,7 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, args, ne
 def test_unwritable_out_dir_is_one_line_exit_2_in_a_real_process(tmp_path):
     blocker = tmp_path / "a-file"
     blocker.write_text("x")
-    result = _cli("simulate", "--scenario", "step", "--plant", "linear", "--out", str(blocker / "sub"))
+    result = _cli("simulate", "--scenario", "step", "--plant", "reduced", "--out", str(blocker / "sub"))
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "output directory" in lines[0] and "Traceback" not in result.stderr
@@ -94,14 +94,28 @@ def test_failed_run_leaves_no_half_written_file(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "run_closed_loop", boom)  # simulate imports it when it runs
     out = tmp_path / "run"
     with pytest.raises(RuntimeError):
-        main(["simulate", "--scenario", "step", "--plant", "linear", "--out", str(out), "--no-progress"])
+        main(["simulate", "--scenario", "step", "--plant", "reduced", "--out", str(out), "--no-progress"])
     assert not out.exists() or list(out.iterdir()) == []
 
 
 def test_figures_draws_a_png(tmp_path, capsys):
     out = tmp_path / "figs"
-    assert main(["figures", "--out", str(out), "--plant", "linear", "--figures", "18"]) == 0
+    assert main(["figures", "--out", str(out), "--plant", "reduced", "--figures", "18"]) == 0
     png = out / "fig18_step_1_5_1kN.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rc, err = _main(["figures", "--out", str(out), "--figures", "17"], capsys)
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "--figures" in err
+
+
+def test_plant_names_and_the_deprecated_ones(tmp_path, capsys):
+    # --plant multibody|reduced; the earlier mujoco|linear still run, with one notice line.
+    from cli_helpers import run_main
+
+    rc, err = run_main(["simulate", "--scenario", "step", "--plant", "reduced", "--duration", "0.05",
+                        "--out", str(tmp_path / "a"), "--no-progress"], capsys)
+    assert rc == 0 and err == ""
+    rc, err = run_main(["simulate", "--scenario", "step", "--plant", "linear", "--duration", "0.05",
+                        "--out", str(tmp_path / "b"), "--no-progress"], capsys)
+    assert rc == 0 and err.strip() == "ewb-mj: note: --plant linear is now --plant reduced"
+    rc, err = run_main(["simulate", "--scenario", "step", "--plant", "nope", "--out", str(tmp_path / "c")], capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "multibody or reduced" in err

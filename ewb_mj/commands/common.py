@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import sys
 import tempfile
 import tomllib
 from dataclasses import fields
@@ -21,6 +22,26 @@ __all__ = ["UsageError", "add_params_options", "params_from_args", "read_params_
 
 class UsageError(Exception):
     """Bad input from the user: reported as one line, exit code 2."""
+
+
+#: ``--plant`` values: the names the command line takes -> the plant kinds inside
+#: (:data:`ewb_mj.scenarios.PLANT_KINDS`).
+PLANT_NAMES = {"multibody": "mujoco", "reduced": "linear"}
+#: Earlier ``--plant`` values, still taken with a one-line notice.
+DEPRECATED_PLANT_NAMES = {"mujoco": "multibody", "linear": "reduced"}
+#: The command line's name of each plant kind.
+PLANT_LABELS = {kind: name for name, kind in PLANT_NAMES.items()}
+
+
+def plant_option(value: str) -> str:
+    """``--plant`` as an argparse type: ``multibody`` or ``reduced`` to the plant kind; the
+    earlier ``mujoco`` / ``linear`` still work, with a one-line deprecation notice on stderr."""
+    if value in PLANT_NAMES:
+        return PLANT_NAMES[value]
+    if value in DEPRECATED_PLANT_NAMES:
+        sys.stderr.write(f"ewb-mj: note: --plant {value} is now --plant {DEPRECATED_PLANT_NAMES[value]}\n")
+        return value
+    raise argparse.ArgumentTypeError(f"must be multibody or reduced, got {value!r}")
 
 
 def check_choice(option: str, value: str, allowed, what: str = "") -> None:

@@ -23,7 +23,15 @@ from pathlib import Path
 import numpy as np
 
 from ..scenarios import PLANT_KINDS, build_scenario
-from .common import UsageError, add_params_options, params_from_args, prepare_out_dir, write_atomic
+from .common import (
+    PLANT_LABELS,
+    UsageError,
+    add_params_options,
+    params_from_args,
+    plant_option,
+    prepare_out_dir,
+    write_atomic,
+)
 
 __all__ = ["register", "run", "FIGURES"]
 
@@ -42,7 +50,7 @@ FIGURES: dict[int, tuple[str, str, str, str]] = {
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("figures", help="draw the paper's Figs. 14, 15, 16, 18, 19 as PNG")
     p.add_argument("--out", type=Path, required=True, help="output directory for the PNG files")
-    p.add_argument("--plant", default="mujoco", help="mujoco | linear (default mujoco)")
+    p.add_argument("--plant", type=plant_option, default="multibody", help="multibody (default) | reduced")
     p.add_argument("--figures", default="14,15,16,18,19", help="comma-separated figure numbers")
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed")
     add_params_options(p)
@@ -145,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         scenario = build_scenario(scenario_name, p)
         plant = make_plant(args.plant, p, scenario, seed=args.seed)
         series = run_closed_loop(plant, controller, scenario)
-        title = f"Fig. {number}: {description}\n{args.plant} plant"
+        title = f"Fig. {number}: {description}\n{PLANT_LABELS[args.plant]} plant"
         if scenario.batch_mu is not None:
             fig = _mu_sweep_figure(plt, series, scenario, title)
         else:

@@ -31,12 +31,14 @@ from typing import TYPE_CHECKING
 
 from ..scenarios import DIRECTIONS, PLANT_KINDS, SCENARIO_NAMES, STANDSTILL_SCENARIO_NAMES, Scenario, build_scenario
 from .common import (
+    PLANT_LABELS,
     UsageError,
     add_params_options,
     check_choice,
     dumps,
     finite_float,
     params_from_args,
+    plant_option,
     prepare_out_dir,
     write_atomic,
 )
@@ -54,7 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run one closed-loop scenario; write timeseries.csv and summary.json")
     p.add_argument("--scenario", required=True, help=f"one of: {', '.join(SCENARIO_NAMES)}")
     p.add_argument("--controller", default="cascaded", help="controller registry name (default cascaded)")
-    p.add_argument("--plant", default="mujoco", help="mujoco (multibody) | linear (reduced model)")
+    p.add_argument("--plant", type=plant_option, default="multibody",
+                   help="multibody (the MuJoCo model, default) | reduced (the paper's state-space model)")
     p.add_argument("--mu", type=finite_float, default=0.4, help="friction coefficient, 0 to 1.5 (default 0.4)")
     p.add_argument("--direction", default="forward", help="forward | backward braking")
     p.add_argument("--out", type=Path, required=True, help="output directory")
@@ -106,7 +109,7 @@ def check_arguments(args: argparse.Namespace, force_range_n: float, supply_volta
     if getattr(args, "demand_file", None) is not None and args.demand is not None:
         raise UsageError("--demand and --demand-file: give one of them")
     if getattr(args, "model", None) is not None and args.plant != "mujoco":
-        raise UsageError("--model: needs --plant mujoco")
+        raise UsageError("--model: needs --plant multibody")
     voltage = getattr(args, "voltage", None)
     if voltage is not None and args.controller != "open-loop":
         raise UsageError(f"--voltage: only for --controller open-loop, not {args.controller!r}")
@@ -117,12 +120,12 @@ def check_arguments(args: argparse.Namespace, force_range_n: float, supply_volta
         raise UsageError(f"--load-torque: only for the park scenarios, not {args.scenario!r}")
     if args.scenario in STANDSTILL_SCENARIO_NAMES and args.plant != "mujoco":
         raise UsageError(f"--scenario {args.scenario}: the reduced model has no standstill friction (no stick at the "
-                         "pads or the screw); use --plant mujoco")
+                         "pads or the screw); use --plant multibody")
     if getattr(args, "fail_safe", False) and not args.scenario.startswith("power-loss"):
         raise UsageError(f"--fail-safe: only for the power-loss scenario, not {args.scenario!r}")
     if getattr(args, "spawn", False):
         if args.plant != "mujoco":
-            raise UsageError("--spawn: needs --plant mujoco (the recording draws the multibody model)")
+            raise UsageError("--spawn: needs --plant multibody (the recording draws the multibody model)")
         from viz.recorder import viewer_available
 
         if args.rerun is None and not viewer_available():
@@ -131,7 +134,7 @@ def check_arguments(args: argparse.Namespace, force_range_n: float, supply_volta
         raise UsageError(f"--exaggeration: must be > 0, got {args.exaggeration:g}")
     if args.rerun is not None:
         if args.plant != "mujoco":
-            raise UsageError("--rerun: needs --plant mujoco (the recording draws the multibody model)")
+            raise UsageError("--rerun: needs --plant multibody (the recording draws the multibody model)")
         if args.rerun.suffix != ".rrd":
             raise UsageError(f"--rerun: the recording must end in .rrd, got {args.rerun}")
         parent = args.rerun.parent if str(args.rerun.parent) else Path(".")
@@ -399,7 +402,8 @@ def _fmt(value, spec: str) -> str:
 
 def _print_summary(summary: dict, out_dir: Path) -> None:
     runs = summary.get("runs", [summary])
-    print(f"{summary['scenario']['name']}: {summary['controller']} on the {summary['plant']} plant")
+    print(f"{summary['scenario']['name']}: {summary['controller']} on the "
+          f"{PLANT_LABELS.get(summary['plant'], summary['plant'])} plant")
     print("  mu    rise[s]  t95[s]  overshoot[%]  ss-error[%]  peak-batt[A]  hold[W]  ramp-rms[%]  diagnosis")
     for r in runs:
         print(f"  {_fmt(r.get('mu'), '.2f'):5} {_fmt(r['rise_time_s'], '7.4f')}  {_fmt(r['t95_s'], '6.4f')}  "

@@ -14,7 +14,15 @@ import time
 from pathlib import Path
 
 from ..sweep import BACKENDS, PLANTS, CampaignSpec, parse_range, parse_set, run_campaign, validate
-from .common import UsageError, check_choice, finite_float, params_from_args, prepare_out_dir
+from .common import (
+    PLANT_LABELS,
+    UsageError,
+    check_choice,
+    finite_float,
+    params_from_args,
+    plant_option,
+    prepare_out_dir,
+)
 
 __all__ = ["register", "run", "spec_from_args"]
 
@@ -36,7 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", metavar="NAME=START:STOP:COUNT", action="append", default=[],
                    help="sweep (or, with one value, change) a parameter field of the plant (repeatable)")
     p.add_argument("--params", metavar="FILE.toml", type=Path, help="base parameter set (controller and plant)")
-    p.add_argument("--plant", default="mujoco", help="mujoco (multibody, default) | linear (reduced model)")
+    p.add_argument("--plant", type=plant_option, default="multibody",
+                   help="multibody (the MuJoCo model, batched; default) | reduced (the state-space model)")
     p.add_argument("--duration", type=finite_float, default=None, help="simulated time per case, s")
     p.add_argument("--demand", type=finite_float, default=None, help="force demand of the scenario, N")
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed, common to all cases (default 0)")
@@ -83,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     summary = run_campaign(spec, out_dir, backend=args.backend, workers=args.workers, scheduler=args.scheduler,
                            progress=not args.no_progress, metric=args.metric)
     wall = time.perf_counter() - t0
-    sys.stdout.write(f"sweep {spec.scenario} / {spec.controller} on the {spec.plant} plant: {summary['cases']} cases, "
+    label = PLANT_LABELS.get(spec.plant, spec.plant)
+    sys.stdout.write(f"sweep {spec.scenario} / {spec.controller} on the {label} plant: {summary['cases']} cases, "
                      f"{summary['ran']} run in {summary['batches']} batches, {summary['skipped']} already done; "
                      f"{wall:.1f} s\nwrote {out_dir}\n")
     return 0
