@@ -50,8 +50,8 @@ BAD_INPUTS = [
     ("model file does not compile", "m.xml", "<mujoco><worldbody>", ["--model", "{f}"]),
     ("model file of another system", "m.xml", "<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>",
      ["--model", "{f}"]),
-    ("diverges: 1 mg wedge", None, None, ["--set", "wedge_mass_kg=1e-6", "--plant", "mujoco"]),
-    ("diverges: caliper 1e11 N/m", None, None, ["--set", "caliper_stiffness_n_per_m=1e11", "--plant", "mujoco"]),
+    ("diverges: 1 mg wedge", None, None, ["--set", "wedge_mass_kg=1e-6", "--plant", "multibody"]),
+    ("diverges: caliper 1e11 N/m", None, None, ["--set", "caliper_stiffness_n_per_m=1e11", "--plant", "multibody"]),
 ]
 
 
@@ -74,9 +74,9 @@ def bad_input_rows(tmp: Path) -> list[str]:
         if f is not None:
             f.write_text(text)
         args = [a.replace("{f}", str(f)) for a in extra]
-        plant = [] if "--plant" in args or "--model" in args else ["--plant", "linear"]
+        plant = [] if "--plant" in args or "--model" in args else ["--plant", "reduced"]
         if "--model" in args:
-            plant = ["--plant", "mujoco"]
+            plant = ["--plant", "multibody"]
         rc, err = _run_cli(["simulate", "--scenario", "step", "--duration", "0.15", "--out", str(out),
                             "--no-progress", *plant, *args])
         written = sorted(p.name for p in out.iterdir()) if out.exists() else []
