@@ -35,7 +35,7 @@ from .divergence import CHECK_INTERVAL_S, FORCE_LIMIT_FACTOR
 from .mujoco_plant import DISC_MODES, SimulationDiverged, compile_model
 from .native import batch_friction_laws, pad_friction_forces_n, plant_config, plant_index
 from .params import BrakeParameters
-from .plant import BrakePlant, ForceSensor, Measurement
+from .plant import BrakePlant, Measurement, SensorModel
 
 __all__ = ["BatchMujocoPlant", "make_batch_plant", "SHARED_FIELDS", "batch_key", "DIVERGE_MODES"]
 
@@ -151,7 +151,7 @@ class BatchMujocoPlant(BrakePlant):
         self.on_diverge = on_diverge
         if common_noise:
             # A batch of one's noise, broadcast: every member sees the same sample per step.
-            self.sensors = ForceSensor(params, 1, seed)
+            self.sensors = SensorModel(params, 1, seed)
 
         # --- models: one per distinct parameter set; differing fields expanded ---------
         distinct: dict[BrakeParameters, int] = {}

@@ -2,7 +2,7 @@
 
 The multibody plant sets the dry-friction bounds of its pads and its roller screw
 in the loop, once per physics step (:mod:`ewb_mj.mujoco_plant`), and the wheel control unit's sensors
-are sampled once per control period (:class:`ewb_mj.plant.ForceSensor`). Done in
+are sampled once per control period (:class:`ewb_mj.plant.SensorModel`). Done in
 Python, that work costs ten times the physics; these kernels are the one
 implementation of it, called by the Python plant and by the compiled closed loop
 (:mod:`ewb_mj.native_loop`) alike.

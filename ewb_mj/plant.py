@@ -19,7 +19,7 @@ import numpy as np
 from .native import sensor_readings
 from .params import BrakeParameters
 
-__all__ = ["Measurement", "BrakePlant", "STATE_NAMES", "ForceSensor"]
+__all__ = ["Measurement", "BrakePlant", "STATE_NAMES", "SensorModel", "ForceSensor"]
 
 STATE_NAMES = ("wedge_position_m", "wedge_velocity_m_s", "motor_angle_rad", "motor_speed_rad_s", "motor_current_a")
 
@@ -43,7 +43,7 @@ class Measurement:
     wheel_direction: np.ndarray
 
 
-class ForceSensor:
+class SensorModel:
     """Sensor models of the wheel control unit, seeded for reproducibility.
 
     Clamp force: 10-bit quantisation over the range after Gaussian noise;
@@ -126,7 +126,7 @@ class BrakePlant(ABC):
         self.params = params
         self.batch_size = int(batch_size)
         self.control_period_s = float(control_period_s)
-        self.sensors = ForceSensor(params, self.batch_size, seed)
+        self.sensors = SensorModel(params, self.batch_size, seed)
         self.time_s = 0.0
         self.friction_coefficient = np.full(self.batch_size, 0.4)
         self.last_voltage_v = np.zeros(self.batch_size)
@@ -227,3 +227,7 @@ class BrakePlant(ABC):
     def battery_current_a(self) -> np.ndarray:
         """Battery current: motor power over the supply voltage plus the quiescent current, A."""
         return self.motor_power_w / self.params.supply_voltage_v + self.params.quiescent_current_a
+
+
+#: The earlier name of :class:`SensorModel` (it models all four sensors, not only the force's).
+ForceSensor = SensorModel

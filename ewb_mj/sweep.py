@@ -364,7 +364,7 @@ def run_batch(spec: CampaignSpec, case_ids: Sequence[int], controller=None, nthr
     nthread : threads of the batched multibody plant (results do not depend on it).
     progress : ``progress(done_steps, total_steps)``, from the runner.
     """
-    from .plant import ForceSensor
+    from .plant import SensorModel
     from .runner import run_closed_loop
 
     all_cases = make_cases(spec)
@@ -384,7 +384,7 @@ def run_batch(spec: CampaignSpec, case_ids: Sequence[int], controller=None, nthr
         from .runner import make_plant
 
         plant = make_plant("linear", member_params[0], scenario, seed=spec.seed)
-        plant.sensors = ForceSensor(member_params[0], 1, spec.seed)  # common noise, as the batched plant
+        plant.sensors = SensorModel(member_params[0], 1, spec.seed)  # common noise, as the batched plant
     with np.errstate(all="ignore"):
         series = run_closed_loop(plant, ctrl, scenario, mu_resolution=0.0, progress=progress)
     diverged = np.asarray(getattr(plant, "diverged", np.zeros(len(cases), dtype=bool)))

@@ -104,10 +104,10 @@ def test_interp_scalar_is_numpy_interp():
 
 
 def test_block_noise_is_the_sequential_stream(params):
-    from ewb_mj.plant import ForceSensor
+    from ewb_mj.plant import SensorModel
 
-    block = ForceSensor(params, 3, seed=11).draw_noise(50)
-    one = ForceSensor(params, 3, seed=11)
+    block = SensorModel(params, 3, seed=11).draw_noise(50)
+    one = SensorModel(params, 3, seed=11)
     sequential = np.array([one.draw_noise(1)[0] for _ in range(50)])
     np.testing.assert_array_equal(block, sequential)
 
