@@ -6,10 +6,13 @@
 from __future__ import annotations
 
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
-from .base import BrakeController
+if TYPE_CHECKING:
+    from .base import BrakeController
 
-__all__ = ["BrakeController", "REGISTRY", "CONTROLLER_NAMES", "FORCE_CONTROLLER_NAMES", "make_controller"]
+__all__ = ["BrakeController", "REGISTRY", "CONTROLLER_DESCRIPTIONS", "CONTROLLER_NAMES", "FORCE_CONTROLLER_NAMES",
+           "make_controller"]
 
 #: Registry: name -> "module:factory". Factories take (params, base_period_s, **options).
 _REGISTRY: dict[str, str] = {
@@ -18,6 +21,15 @@ _REGISTRY: dict[str, str] = {
     "state-feedback-no-pi": "controllers.state_feedback:make_state_feedback_no_pi",
     "hybrid": "controllers.hybrid:make_hybrid",
     "open-loop": "controllers.open_loop:make_open_loop",
+}
+
+#: One line per built-in controller, for ``--help``.
+CONTROLLER_DESCRIPTIONS = {
+    "cascaded": "current, rate and force loops with the trajectory generator (the paper's Fig. 12)",
+    "state-feedback": "PI state feedback: Riccati regulator, Kalman filter, outer PI, limiter, trajectory generator",
+    "state-feedback-no-pi": "the state feedback without its integral (a static gain below 1 off the design mu)",
+    "hybrid": "the state feedback commanding a current loop",
+    "open-loop": "a constant terminal voltage (--voltage), for stall tests",
 }
 
 #: The registry, public and read-only: name -> ``"module:factory"``.
@@ -35,3 +47,13 @@ def make_controller(name: str, params, base_period_s: float = 1e-4, **options) -
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(sorted(_REGISTRY)) or 'none'}")
     module, factory = _REGISTRY[name].split(":")
     return getattr(importlib.import_module(module), factory)(params, base_period_s=base_period_s, **options)
+
+
+def __getattr__(name: str):
+    """``BrakeController`` on first use: the registry and the descriptions load without the
+    plants (``ewb-mj --help`` starts fast)."""
+    if name == "BrakeController":
+        from .base import BrakeController
+
+        return BrakeController
+    raise AttributeError(f"module 'controllers' has no attribute {name!r}")

@@ -22,7 +22,7 @@ import numpy as np
 from .params import BrakeParameters
 
 __all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "PLANT_KINDS", "FAULT_SCENARIO_NAMES",
-           "STANDSTILL_SCENARIO_NAMES",
+           "STANDSTILL_SCENARIO_NAMES", "SCENARIO_DESCRIPTIONS",
            "build_scenario", "FAULT_KINDS", "DIRECTIONS"]
 
 DIRECTIONS = ("forward", "backward")
@@ -231,6 +231,29 @@ STANDSTILL_SCENARIO_NAMES = ("park", "park-unpowered", "stop-and-hold")
 
 SCENARIO_NAMES = ("step", "step-40kN", "steps-1-5-1kN", "ramp-15kN", "mu-sweep", "reversal", "fade", "stop",
                   "stuck-sensor", *FAULT_SCENARIO_NAMES, *STANDSTILL_SCENARIO_NAMES)
+
+#: One line per scenario, for ``--help`` (the built scenario's ``description`` has its numbers).
+SCENARIO_DESCRIPTIONS = {
+    "step": "force step (default 10 kN) at 0.05 s on the roller bench, ABS mode",
+    "step-40kN": "40 kN step in comfort mode (the paper's Fig. 16)",
+    "steps-1-5-1kN": "1 kN, a step to 5 kN and back (Fig. 18)",
+    "ramp-15kN": "ramp to 15 kN in 1 s and back (Fig. 19)",
+    "mu-sweep": "10 kN steps at mu = 0, 0.25, 0.5, 0.75, 1 as one batch (Figs. 14, 15)",
+    "reversal": "force held while the wheel reverses at 0.4 to 0.5 s",
+    "fade": "20 kN while mu fades from 0.4 to 0.15",
+    "stop": "stop of the rig inertia from 100 km/h with 25 kN (free disc)",
+    "stuck-sensor": "the force sensor freezes at 0.3 s and the demand rises by half",
+    "power-loss": "20 kN; the supply drops to 0 V at 0.25 s (--fail-safe: release)",
+    "power-loss-failsafe": "power-loss with the fail-safe release",
+    "sensor-stuck": "stuck-sensor under the fault scenarios' common prefix",
+    "sensor-noisy": "10 kN; the force sensor's noise rises to 4 x nominal at 0.25 s",
+    "encoder-dropout": "10 kN; the motor angle reading freezes for 20 ms at 0.25 s",
+    "current-limit": "20 kN step (ABS mode) with the current limit halved",
+    "mu-jump": "10 kN; mu steps to 1 at 0.25 s and back 0.15 s later",
+    "park": "standstill: 20 kN on the stopped disc, a load torque from 0.6 s (--load-torque)",
+    "park-unpowered": "park, and the motor voltage forced to 0 from 1 s",
+    "stop-and-hold": "stop, then 1 s held at standstill (the standstill hold)",
+}
 
 #: ``park``: the load torque comes on at this time, s (the apply has settled).
 T_LOAD_S = 0.6

@@ -117,3 +117,21 @@ def test_params_command_imports_no_physics():
             "sys.stderr.write(','.join(heavy))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+
+
+def test_simulate_help_lists_every_scenario_and_controller(capsys):
+    import pytest
+
+    from controllers import CONTROLLER_DESCRIPTIONS, CONTROLLER_NAMES
+    from ewb_mj.cli import main
+    from ewb_mj.scenarios import SCENARIO_DESCRIPTIONS, SCENARIO_NAMES
+
+    assert set(SCENARIO_DESCRIPTIONS) == set(SCENARIO_NAMES)
+    assert set(CONTROLLER_DESCRIPTIONS) == set(CONTROLLER_NAMES)
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", "--help"])
+    assert info.value.code == 0
+    text = capsys.readouterr().out
+    for name, line in (*SCENARIO_DESCRIPTIONS.items(), *CONTROLLER_DESCRIPTIONS.items()):
+        assert f"{name:21s} {line}" in text, name
+    assert "default cascaded" in text

@@ -44,6 +44,18 @@ def plant_option(value: str) -> str:
     raise argparse.ArgumentTypeError(f"must be multibody or reduced, got {value!r}")
 
 
+def choices_epilog() -> str:
+    """The scenarios and the controllers with a line each, for a command's ``--help``."""
+    from controllers import CONTROLLER_DESCRIPTIONS
+
+    from ..scenarios import SCENARIO_DESCRIPTIONS
+
+    lines = ["scenarios:"] + [f"  {name:21s} {text}" for name, text in SCENARIO_DESCRIPTIONS.items()]
+    lines += ["", "controllers (controllers.REGISTRY):"]
+    lines += [f"  {name:21s} {text}" for name, text in CONTROLLER_DESCRIPTIONS.items()]
+    return "\n".join(lines)
+
+
 def check_choice(option: str, value: str, allowed, what: str = "") -> None:
     """Raise :class:`UsageError` unless ``value`` is one of ``allowed``.
 

@@ -35,6 +35,7 @@ from .common import (
     UsageError,
     add_params_options,
     check_choice,
+    choices_epilog,
     dumps,
     finite_float,
     params_from_args,
@@ -53,9 +54,10 @@ DIVERGED_EXIT_CODE = 3
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("simulate", help="run one closed-loop scenario; write timeseries.csv and summary.json")
-    p.add_argument("--scenario", required=True, help=f"one of: {', '.join(SCENARIO_NAMES)}")
-    p.add_argument("--controller", default="cascaded", help="controller registry name (default cascaded)")
+    p = sub.add_parser("simulate", help="run one closed-loop scenario; write timeseries.csv and summary.json",
+                       epilog=choices_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenario", required=True, help="the scenario (listed below)")
+    p.add_argument("--controller", default="cascaded", help="the controller (listed below; default cascaded)")
     p.add_argument("--plant", type=plant_option, default="multibody",
                    help="multibody (the MuJoCo model, default) | reduced (the paper's state-space model)")
     p.add_argument("--mu", type=finite_float, default=0.4, help="friction coefficient, 0 to 1.5 (default 0.4)")

@@ -18,6 +18,7 @@ from .common import (
     PLANT_LABELS,
     UsageError,
     check_choice,
+    choices_epilog,
     finite_float,
     params_from_args,
     plant_option,
@@ -28,7 +29,8 @@ __all__ = ["register", "run", "spec_from_args"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sweep", help="robustness campaign: a grid of closed-loop runs; write results.csv and a map")
+    p = sub.add_parser("sweep", help="robustness campaign: a grid of closed-loop runs; write results.csv and a map",
+                       epilog=choices_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", required=True, help="scenario with a constant mu, e.g. step")
     p.add_argument("--controller", required=True, help="controller registry name")
     p.add_argument("--mu", required=True, metavar="START:STOP:COUNT", help="friction coefficients (0 to 1.5)")

@@ -7,7 +7,15 @@ import math
 import sys
 from pathlib import Path
 
-from .common import add_params_options, dumps, params_from_args, plant_option, prepare_out_dir, write_atomic
+from .common import (
+    add_params_options,
+    choices_epilog,
+    dumps,
+    params_from_args,
+    plant_option,
+    prepare_out_dir,
+    write_atomic,
+)
 
 SCENARIOS = (("step", "forward"), ("step-40kN", "forward"), ("step-40kN", "backward"), ("steps-1-5-1kN", "forward"),
              ("ramp-15kN", "forward"), ("mu-sweep", "forward"), ("reversal", "forward"), ("fade", "forward"),
@@ -15,7 +23,8 @@ SCENARIOS = (("step", "forward"), ("step-40kN", "forward"), ("step-40kN", "backw
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("scenario-table", help="metrics of every scenario per controller (markdown + JSON)")
+    p = sub.add_parser("scenario-table", help="metrics of every scenario per controller (markdown + JSON)",
+                       epilog=choices_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("out/scenarios"), help="directory for scenarios.md/.json")
     p.add_argument("--plant", type=plant_option, default="multibody", help="multibody (default) | reduced")
     p.add_argument("--controller", action="append", default=None, help="controller(s); default: all")
