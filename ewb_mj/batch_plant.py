@@ -33,7 +33,7 @@ from mujoco import batch as mjbatch
 
 from .divergence import CHECK_INTERVAL_S, FORCE_LIMIT_FACTOR
 from .mujoco_plant import DISC_MODES, SimulationDiverged, compile_model
-from .native import batch_friction_laws, pad_friction_forces_n, plant_config, plant_index
+from .native import batch_config, batch_friction_laws, pad_friction_forces_n, plant_config, plant_index
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement, SensorModel
 
@@ -225,8 +225,9 @@ class BatchMujocoPlant(BrakePlant):
         def col(fn) -> np.ndarray:
             return np.array([fn(mp) for mp in members], dtype=float)
 
-        # The friction laws' constants, one ewb_mj.native.PLANT_CONFIG row per member.
-        self._config = np.array([plant_config(compiled[j], mp) for mp, j in zip(members, member_model, strict=True)])
+        # The friction laws' constants per member (ewb_mj.native.PlantConfig of arrays).
+        configs = [plant_config(compiled[j], mp) for mp, j in zip(members, member_model, strict=True)]
+        self._config = batch_config(configs)
         self._index = plant_index(m, params, 1)
         self._tan_alpha = col(lambda p: math.tan(p.wedge_angle_rad))
         self._r_eff = col(lambda p: p.effective_radius_m)
@@ -425,7 +426,7 @@ class BatchMujocoPlant(BrakePlant):
     @property
     def spindle_force_n(self) -> np.ndarray:
         """Axial screw force F_ax, N (positive pushes the nut along the spindle axis)."""
-        k_ax, d_ax = self._config[:, 3], self._config[:, 4]
+        k_ax, d_ax = self._config.axial_stiffness_n_per_m, self._config.axial_damping_n_s_per_m
         return k_ax * self._ten_length[:, self._screw] + d_ax * self._ten_velocity[:, self._screw]
 
     @property

@@ -15,6 +15,7 @@ package itself loads, so the compiled loop steps the very
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import mujoco
 import numba
@@ -22,8 +23,8 @@ import numpy as np
 from llvmlite import binding as llvm
 from numba.core import types
 
-__all__ = ["MJ_STEP", "PLANT_INDEX", "PLANT_CONFIG", "plant_index", "plant_config", "advance_caliper",
-           "friction_laws", "batch_friction_laws", "sensor_readings", "SENSOR_CONFIG", "interp_scalar",
+__all__ = ["MJ_STEP", "PlantIndex", "PlantConfig", "plant_index", "plant_config", "batch_config", "advance_caliper",
+           "friction_laws", "batch_friction_laws", "sensor_readings", "SensorConfig", "interp_scalar",
            "screw_band", "pad_friction_forces_n", "pad_friction_torque_nm"]
 
 
@@ -46,24 +47,46 @@ def _load_mj_step():
 #: ``mj_step`` for compiled code: ``MJ_STEP(model._address, data._address)``.
 MJ_STEP = _load_mj_step()
 
-#: Layout of the integer array ``index`` of :func:`advance_caliper` (addresses in the model).
-PLANT_INDEX = ("touch_inner", "touch_outer", "slip_inner", "slip_outer", "screw_tendon", "screw_band_actuator",
-               "motor_actuator", "spindle_dof", "disc_dof", "substeps", "use_efficiency")
-#: Layout of the float array ``config`` of :func:`advance_caliper`.
-PLANT_CONFIG = ("lag", "pad_stick_speed_m_s", "static_friction_ratio", "axial_stiffness_n_per_m",
-                "axial_damping_n_s_per_m", "screw_ratio_m_per_rad", "screw_band_half_width", "screw_band_offset",
-                "pad_shear_stiffness_n_per_m", "pad_shear_damping_n_s_per_m")
+class PlantIndex(NamedTuple):
+    """Addresses in a compiled caliper model that the plant's kernels read and write."""
+
+    touch_inner: int  # sensordata address of the inner pad's normal force
+    touch_outer: int
+    slip_inner: int  # tendon id of the inner pad's slip tendon
+    slip_outer: int
+    screw_tendon: int
+    screw_band_actuator: int  # the screw band's centring torque
+    motor_actuator: int
+    spindle_dof: int
+    disc_dof: int
+    substeps: int  # physics steps per control period
+    use_efficiency: bool  # the efficiency screw (else ideal)
 
 
-def plant_index(model: mujoco.MjModel, params, substeps: int) -> np.ndarray:
-    """The :data:`PLANT_INDEX` array of a compiled caliper model (addresses of its sensors,
-    tendons, actuators and dofs), ``substeps`` physics steps per control period."""
+class PlantConfig(NamedTuple):
+    """One simulation's constants of the friction laws (see :func:`plant_config`)."""
+
+    lag: float  # the normal force's first-order lag per physics step
+    pad_stick_speed_m_s: float
+    static_friction_ratio: float
+    axial_stiffness_n_per_m: float
+    axial_damping_n_s_per_m: float
+    screw_ratio_m_per_rad: float
+    screw_band_half_width: float
+    screw_band_offset: float
+    pad_shear_stiffness_n_per_m: float
+    pad_shear_damping_n_s_per_m: float
+
+
+def plant_index(model: mujoco.MjModel, params, substeps: int) -> PlantIndex:
+    """The :class:`PlantIndex` of a compiled caliper model, ``substeps`` physics steps per
+    control period."""
     m = model
-    return np.array([m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0],
-                     m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id,
-                     m.tendon("screw").id, m.actuator("screw_loss").id, m.actuator("motor").id,
-                     m.joint("spindle_rotation").dofadr[0], m.joint("disc_rotation").dofadr[0], substeps,
-                     int(params.screw_model == "efficiency")], dtype=np.int64)
+    return PlantIndex(int(m.sensor("pad_inner_normal_force").adr[0]), int(m.sensor("pad_outer_normal_force").adr[0]),
+                      int(m.tendon("pad_inner_slip").id), int(m.tendon("pad_outer_slip").id),
+                      int(m.tendon("screw").id), int(m.actuator("screw_loss").id), int(m.actuator("motor").id),
+                      int(m.joint("spindle_rotation").dofadr[0]), int(m.joint("disc_rotation").dofadr[0]),
+                      int(substeps), bool(params.screw_model == "efficiency"))
 
 
 def screw_band(params) -> tuple[float, float]:
@@ -84,8 +107,8 @@ def screw_band(params) -> tuple[float, float]:
     return 0.5 * (drive - back), 1.0 - 0.5 * (drive + back)
 
 
-def plant_config(model: mujoco.MjModel, params) -> np.ndarray:
-    """The :data:`PLANT_CONFIG` row of one simulation: its parameter set and compiled model.
+def plant_config(model: mujoco.MjModel, params) -> PlantConfig:
+    """The :class:`PlantConfig` of one simulation: its parameter set and compiled model.
 
     The normal force that sets each pad's friction bound passes a first-order lag
     (``lag`` per physics step): it keeps the friction from feeding the stiff
@@ -95,15 +118,41 @@ def plant_config(model: mujoco.MjModel, params) -> np.ndarray:
     """
     p, screw = params, model.tendon("screw").id
     half_width, offset = screw_band(p)
-    return np.array([min(1.0, model.opt.timestep / p.pad_friction_lag_s), p.pad_stick_speed_m_s,
-                     p.static_friction_ratio, model.tendon_stiffness[screw], model.tendon_damping[screw],
-                     p.screw_ratio_m_per_rad, half_width, offset, p.pad_shear_stiffness_n_per_m,
-                     p.pad_shear_damping_n_s_per_m])
+    return PlantConfig(float(min(1.0, model.opt.timestep / p.pad_friction_lag_s)), float(p.pad_stick_speed_m_s),
+                       float(p.static_friction_ratio), float(model.tendon_stiffness[screw]),
+                       float(model.tendon_damping[screw]), float(p.screw_ratio_m_per_rad), float(half_width),
+                       float(offset), float(p.pad_shear_stiffness_n_per_m), float(p.pad_shear_damping_n_s_per_m))
 
 
-#: Layout of the float array ``config`` of :func:`sensor_readings`.
-SENSOR_CONFIG = ("force_sensor_noise_std_n", "current_sensor_noise_std_a", "force_lsb_n", "force_sensor_range_n",
-                 "encoder_count_rad", "wheel_speed_threshold_rad_s")
+@numba.njit(cache=True, inline="always")
+def member_config(configs, b):  # pragma: no cover
+    """Member ``b``'s :class:`PlantConfig` from a batch's (a :class:`PlantConfig` of arrays)."""
+    return PlantConfig(configs.lag[b], configs.pad_stick_speed_m_s[b], configs.static_friction_ratio[b],
+                       configs.axial_stiffness_n_per_m[b], configs.axial_damping_n_s_per_m[b],
+                       configs.screw_ratio_m_per_rad[b], configs.screw_band_half_width[b],
+                       configs.screw_band_offset[b], configs.pad_shear_stiffness_n_per_m[b],
+                       configs.pad_shear_damping_n_s_per_m[b])
+
+
+def batch_config(configs: list[PlantConfig]) -> PlantConfig:
+    """The members' :class:`PlantConfig` as one of arrays (B,), for :func:`batch_friction_laws`."""
+    return PlantConfig(*(np.array([getattr(c, f) for c in configs], dtype=float) for f in PlantConfig._fields))
+
+
+#: Columns of a pad's stick state (``pad_anchor_m[k]``): the spring's anchor (slip-tendon
+#: length, m), the sign of the friction force while the pad last slid, 1 while the spring yields.
+_ANCHOR, _SLIDE_SIGN, _YIELDING = 0, 1, 2
+
+
+class SensorConfig(NamedTuple):
+    """The sensor model's constants for :func:`sensor_readings` (SI units)."""
+
+    force_sensor_noise_std_n: float
+    current_sensor_noise_std_a: float
+    force_lsb_n: float
+    force_sensor_range_n: float
+    encoder_count_rad: float
+    wheel_speed_threshold_rad_s: float
 
 
 @numba.njit(cache=True, inline="always")
@@ -126,14 +175,14 @@ def friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionlos
     transition and a pad dragged slowly at its bound does not chatter. The roller
     screw's stick band is the spindle's dry friction (:func:`screw_band`).
     """
-    lag, v_stick, ratio_s = config[0], config[1], config[2]
-    k_ax, d_ax, ratio, half_width, offset = config[3], config[4], config[5], config[6], config[7]
-    k_sh, c_sh = config[8], config[9]
+    c = config
+    v_stick, ratio_s, k_sh, c_sh = c.pad_stick_speed_m_s, c.static_friction_ratio, c.pad_shear_stiffness_n_per_m, \
+        c.pad_shear_damping_n_s_per_m
     # First-order lag of the normal force that sets the bound (see plant_config).
-    normal_filtered_n[0] += lag * (sensordata[index[0]] - normal_filtered_n[0])
-    normal_filtered_n[1] += lag * (sensordata[index[1]] - normal_filtered_n[1])
+    normal_filtered_n[0] += c.lag * (sensordata[index.touch_inner] - normal_filtered_n[0])
+    normal_filtered_n[1] += c.lag * (sensordata[index.touch_outer] - normal_filtered_n[1])
     for k in range(2):
-        tendon = index[2 + k]
+        tendon = index.slip_inner if k == 0 else index.slip_outer
         kinetic = mu * max(normal_filtered_n[k], 0.0)
         s, v = ten_length[tendon], ten_velocity[tendon]
         state = pad_anchor_m[k]  # (anchor m, sign of the last sliding friction, yielding)
@@ -142,37 +191,38 @@ def friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionlos
                 # It stops: the spring takes over the friction force of the sliding that just
                 # ended, -mu N sign of its last sliding speed (v may already have crossed 0).
                 pad_stuck[k] = True
-                state[0] = s + (kinetic / k_sh) * state[1]
-                state[2] = 1.0
+                state[_ANCHOR] = s + (kinetic / k_sh) * state[_SLIDE_SIGN]
+                state[_YIELDING] = 1.0
             else:
-                state[1] = -1.0 if v > 0.0 else 1.0
-        elif state[2] != 0.0 and abs(v) > v_stick:
+                state[_SLIDE_SIGN] = -1.0 if v > 0.0 else 1.0
+        elif state[_YIELDING] != 0.0 and abs(v) > v_stick:
             pad_stuck[k] = False  # yielding and fast: sliding again
-            state[1] = -1.0 if v > 0.0 else 1.0
+            state[_SLIDE_SIGN] = -1.0 if v > 0.0 else 1.0
         if pad_stuck[k]:
-            force = k_sh * (state[0] - s)
-            bound = kinetic if state[2] != 0.0 else ratio_s * kinetic
+            force = k_sh * (state[_ANCHOR] - s)
+            bound = kinetic if state[_YIELDING] != 0.0 else ratio_s * kinetic
             if abs(force) > bound:
                 # Breakaway (past mu_s N) or sliding on (past mu N): the spring yields, its
                 # anchor following the pad so that it carries the kinetic bound.
-                state[0] = s + (kinetic / k_sh) * (1.0 if force > 0.0 else -1.0)
-                state[2] = 1.0
+                state[_ANCHOR] = s + (kinetic / k_sh) * (1.0 if force > 0.0 else -1.0)
+                state[_YIELDING] = 1.0
             else:
-                state[2] = 0.0
+                state[_YIELDING] = 0.0
             tendon_frictionloss[tendon] = 0.0
             tendon_stiffness[tendon] = k_sh
-            tendon_damping[tendon] = 0.0 if state[2] != 0.0 else c_sh
-            tendon_lengthspring[tendon, 0] = state[0]
-            tendon_lengthspring[tendon, 1] = state[0]
+            tendon_damping[tendon] = 0.0 if state[_YIELDING] != 0.0 else c_sh
+            tendon_lengthspring[tendon, 0] = state[_ANCHOR]
+            tendon_lengthspring[tendon, 1] = state[_ANCHOR]
         else:
             tendon_frictionloss[tendon] = kinetic
             tendon_stiffness[tendon] = 0.0
             tendon_damping[tendon] = 0.0
-    if index[10]:
-        screw = index[4]
-        load_torque = ratio * (k_ax * ten_length[screw] + d_ax * ten_velocity[screw])
-        dof_frictionloss[index[7]] = half_width * abs(load_torque)
-        ctrl[index[5]] = offset * load_torque
+    if index.use_efficiency:
+        screw = index.screw_tendon
+        load_torque = c.screw_ratio_m_per_rad * (c.axial_stiffness_n_per_m * ten_length[screw]
+                                                 + c.axial_damping_n_s_per_m * ten_velocity[screw])
+        dof_frictionloss[index.spindle_dof] = c.screw_band_half_width * abs(load_torque)
+        ctrl[index.screw_band_actuator] = c.screw_band_offset * load_torque
 
 
 @numba.njit(cache=True, inline="always")
@@ -192,12 +242,12 @@ def advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_len
     pad_stuck, pad_anchor_m : (2,) whether each pad sticks; (2, 3) its spring's anchor
         (slip-tendon length, m), the sign of its friction force while it last slid, and
         1 while its spring yields (state, updated in place).
-    index, config : :data:`PLANT_INDEX` / :data:`PLANT_CONFIG` layouts.
+    index, config : :class:`PlantIndex` / :class:`PlantConfig`.
     motor_voltage_v : motor terminal voltage, V.
     mu : kinetic pad/disc friction coefficient.
     """
-    ctrl[index[6]] = motor_voltage_v
-    for _ in range(index[9]):
+    ctrl[index.motor_actuator] = motor_voltage_v
+    for _ in range(index.substeps):
         friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frictionloss, dof_frictionloss,
                       tendon_stiffness, tendon_damping, tendon_lengthspring, normal_filtered_n, pad_stuck,
                       pad_anchor_m, index, config, mu)
@@ -209,12 +259,13 @@ def batch_friction_laws(ctrl, sensordata, ten_velocity, ten_length, tendon_frict
                         tendon_stiffness, tendon_damping, tendon_lengthspring, normal_filtered_n, pad_stuck,
                         pad_anchor_m, index, config, mu, alive):  # pragma: no cover
     """:func:`friction_laws` for every simulation of a ``mujoco.batch`` whose ``alive`` is set
-    (arrays with a leading batch axis; ``config``: one :data:`PLANT_CONFIG` row per member)."""
+    (arrays with a leading batch axis; ``config``: :func:`batch_config`, one value per member)."""
     for b in range(ctrl.shape[0]):
         if alive[b]:
             friction_laws(ctrl[b], sensordata[b], ten_velocity[b], ten_length[b], tendon_frictionloss[b],
                           dof_frictionloss[b], tendon_stiffness[b], tendon_damping[b], tendon_lengthspring[b],
-                          normal_filtered_n[b], pad_stuck[b], pad_anchor_m[b], index, config[b], mu[b])
+                          normal_filtered_n[b], pad_stuck[b], pad_anchor_m[b], index, member_config(config, b),
+                          mu[b])
 
 
 @numba.njit(cache=True, inline="always")
@@ -223,7 +274,7 @@ def pad_friction_torque_nm(qfrc_constraint, qfrc_passive, index):  # pragma: no 
     sliding pads' dry-friction rows (the only constraint force with a moment about the
     disc's axis: the pads' normal forces are parallel to it) and the stuck pads' springs
     (the only passive force on the disc's hinge)."""
-    return -qfrc_constraint[index[8]] - qfrc_passive[index[8]]
+    return -qfrc_constraint[index.disc_dof] - qfrc_passive[index.disc_dof]
 
 
 def pad_friction_forces_n(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
@@ -270,9 +321,12 @@ def sensor_readings(clamp_force_n, motor_angle_rad, motor_current_a, disc_speed_
     Clamp force: Gaussian noise (``noise_scale`` times its standard deviation; ``force_noise``
     are standard normal draws), 10-bit quantisation, clipped to the range; motor angle:
     encoder quantisation; current: Gaussian noise; wheel direction: the sign of the
-    disc speed, 0 below the wheel-speed sensor's threshold. ``config``: :data:`SENSOR_CONFIG`.
+    disc speed, 0 below the wheel-speed sensor's threshold. ``config``: :class:`SensorConfig`.
     """
-    std_f, std_i, lsb, full, count, threshold = config[0], config[1], config[2], config[3], config[4], config[5]
+    c = config
+    std_f, std_i, lsb, full = c.force_sensor_noise_std_n, c.current_sensor_noise_std_a, c.force_lsb_n, \
+        c.force_sensor_range_n
+    count, threshold = c.encoder_count_rad, c.wheel_speed_threshold_rad_s
     for b in range(clamp_force_n.shape[0]):
         noisy = clamp_force_n[b] + noise_scale * std_f * force_noise[b]
         out_force_n[b] = min(max(np.rint(noisy / lsb) * lsb, 0.0), full)

@@ -35,6 +35,34 @@ from .native import advance_caliper, pad_friction_torque_nm, sensor_readings
 __all__ = ["NativeParts", "native_eligible", "run_native", "NATIVE_COLUMNS", "measurement_arrays"]
 
 
+class LoopIndex(NamedTuple):
+    """Addresses in the simulation's ``qpos`` / ``qvel`` that the compiled loop reads."""
+
+    wedge_q: int
+    spindle_q: int
+    bridge_q: int
+    wedge_v: int
+    spindle_v: int
+    disc_v: int
+    disc_q: int
+
+
+class CaliperLaw(NamedTuple):
+    """The caliper spring law for the clamp force: ``stiffness d`` or ``k1 d + k3 d^3``."""
+
+    nonlinear: bool
+    stiffness_n_per_m: float
+    k1_n_per_m: float
+    k3_n_per_m3: float
+
+
+class PowerConfig(NamedTuple):
+    """Supply voltage, V, and the electronics' quiescent current, A (the battery current)."""
+
+    supply_voltage_v: float
+    quiescent_current_a: float
+
+
 class NativeParts(NamedTuple):
     """A controller's compiled base sample.
 
@@ -92,9 +120,9 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
      sensor_config, reading, record, row0, record_every, power_config, hold_state, hold_config) = run
     (model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, ten_frictionloss, dof_frictionloss,
      ten_stiffness, ten_damping, ten_lengthspring) = plant_views
-    wedge_q, spindle_q, bridge_q = state_index[0], state_index[1], state_index[2]
-    spindle_v, disc_v, disc_q = state_index[4], state_index[5], state_index[6]
-    supply_v, quiescent_a = power_config[0], power_config[1]
+    wedge_q, spindle_q, bridge_q = state_index.wedge_q, state_index.spindle_q, state_index.bridge_q
+    spindle_v, disc_v, disc_q = state_index.spindle_v, state_index.disc_v, state_index.disc_q
+    supply_v, quiescent_a = power_config.supply_voltage_v, power_config.quiescent_current_a
     force_r, angle_r, current_r, direction_r = reading[0, 0:1], reading[1, 0:1], reading[2, 0:1], reading[3, 0:1]
     voltage = np.zeros(1)
     current_demand = np.zeros(1)
@@ -115,18 +143,18 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
         advance_caliper(model_ptr, data_ptr, ctrl, sensordata, ten_velocity, ten_length, ten_frictionloss,
                         dof_frictionloss, ten_stiffness, ten_damping, ten_lengthspring, normal_filtered_n, pad_stuck,
                         pad_anchor_m, index, config, u, mu)
-        pad_normal_n[0] = sensordata[index[0]]
-        pad_normal_n[1] = sensordata[index[1]]
+        pad_normal_n[0] = sensordata[index.touch_inner]
+        pad_normal_n[1] = sensordata[index.touch_outer]
         # MuJoCo resets the data on a bad acceleration and only counts a warning.
         if np.sum(warning_number) != warnings_seen:
             return i + 1, row, _DIVERGED, u
         if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel)) and np.all(np.isfinite(act))):
             return i + 1, row, _DIVERGED, u
         d = qpos[bridge_q]
-        if caliper[0] == 0.0:
-            true_force[0] = caliper[1] * d
+        if caliper.nonlinear:
+            true_force[0] = caliper.k1_n_per_m * d + caliper.k3_n_per_m3 * math.pow(d, 3.0)
         else:
-            true_force[0] = caliper[2] * d + caliper[3] * math.pow(d, 3.0)
+            true_force[0] = caliper.stiffness_n_per_m * d
         true_angle[0] = qpos[spindle_q]
         true_current[0] = act[0]
         true_disc[0] = qvel[disc_v]
@@ -185,12 +213,11 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
                         measurement.wheel_direction], dtype=float).reshape(4, 1)
     record = np.zeros((n_rows, len(NATIVE_COLUMNS)))
     q, v = plant._q, plant._v
-    state_index = np.array([q["wedge_x"], q["spindle_rotation"], q["caliper_bridge"], v["wedge_x"],
-                            v["spindle_rotation"], plant._disc_dof, q["disc_rotation"]], dtype=np.int64)
-    linear = p.caliper_stiffness_law == "linear"
-    caliper = np.array([0.0 if linear else 1.0, p.caliper_stiffness_n_per_m, p.caliper_k1_n_per_m,
-                        p.caliper_k3_n_per_m3])
-    power_config = np.array([p.supply_voltage_v, p.quiescent_current_a])
+    state_index = LoopIndex(int(q["wedge_x"]), int(q["spindle_rotation"]), int(q["caliper_bridge"]), int(v["wedge_x"]),
+                            int(v["spindle_rotation"]), int(plant._disc_dof), int(q["disc_rotation"]))
+    caliper = CaliperLaw(p.caliper_stiffness_law != "linear", float(p.caliper_stiffness_n_per_m),
+                         float(p.caliper_k1_n_per_m), float(p.caliper_k3_n_per_m3))
+    power_config = PowerConfig(float(p.supply_voltage_v), float(p.quiescent_current_a))
     times = np.arange(n_steps) * dt
     if scenario.batch_mu is not None:
         mu_steps = np.full(n_steps, float(scenario.batch_mu[0]))

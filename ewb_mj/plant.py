@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .native import sensor_readings
+from .native import SensorConfig, sensor_readings
 from .params import BrakeParameters
 
 __all__ = ["Measurement", "BrakePlant", "STATE_NAMES", "SensorModel", "ForceSensor"]
@@ -59,10 +59,10 @@ class SensorModel:
         self._p = p
         self._rng = np.random.default_rng(seed)
         lsb_n = p.force_sensor_range_n / (2**p.force_sensor_bits - 1)
-        #: :data:`ewb_mj.native.SENSOR_CONFIG` of the compiled readings.
-        self.config = np.array([p.force_sensor_noise_std_n, p.current_sensor_noise_std_a, lsb_n,
-                                p.force_sensor_range_n, 2.0 * np.pi / p.encoder_counts_per_rev,
-                                p.wheel_speed_threshold_rad_s])
+        #: :class:`ewb_mj.native.SensorConfig` of the compiled readings.
+        self.config = SensorConfig(float(p.force_sensor_noise_std_n), float(p.current_sensor_noise_std_a),
+                                   float(lsb_n), float(p.force_sensor_range_n),
+                                   float(2.0 * np.pi / p.encoder_counts_per_rev), float(p.wheel_speed_threshold_rad_s))
         self._b = batch_size
         #: A sensor fault can freeze the force reading (``None``: healthy).
         self.stuck_value_n: np.ndarray | None = None
