@@ -280,8 +280,9 @@ def validate(spec: CampaignSpec) -> None:
         raise ValueError(f"--mu: every value must be in [0, 1.5], got {list(spec.mu)}")
     if not spec.stiffness_scale or any(not s > 0 for s in spec.stiffness_scale):
         raise ValueError(f"--stiffness-scale: every value must be > 0, got {list(spec.stiffness_scale)}")
-    if spec.duration_s is not None and not (0 < spec.duration_s <= 60):
-        raise ValueError(f"--duration: must be in (0, 60] s, got {spec.duration_s:g}")
+    if spec.duration_s is not None and not (1e-4 <= spec.duration_s <= 60):
+        raise ValueError(f"--duration: must be in [1e-4, 60] s (at least one control period), "
+                         f"got {spec.duration_s:g}")
     if spec.batch_size < 1:
         raise ValueError(f"--batch-size: must be >= 1, got {spec.batch_size}")
     if spec.seed < 0:

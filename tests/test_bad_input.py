@@ -372,3 +372,14 @@ def test_same_inputs_and_seed_give_bit_identical_outputs(tmp_path, capsys):
         assert rc == 0, err
         runs.append(((out / "timeseries.csv").read_bytes(), (out / "summary.json").read_bytes()))
     assert runs[0] == runs[1]
+
+
+@pytest.mark.parametrize("command", [
+    ["simulate", "--scenario", "step", "--duration", "5e-5"],
+    ["sweep", "--scenario", "step", "--controller", "cascaded", "--mu", "0.2:0.4:2", "--duration", "1e-9"],
+])
+def test_a_run_shorter_than_one_control_period_is_refused(tmp_path, capsys, command):
+    out = tmp_path / "never"
+    rc, err = _main([*command, "--out", str(out)], capsys)
+    assert rc == 2 and "--duration" in _one_line(err)
+    assert not out.exists()

@@ -49,6 +49,9 @@ if TYPE_CHECKING:
 
 __all__ = ["register", "run", "simulate", "SimulationOutput", "rerun_hook", "check_arguments", "DIVERGED_EXIT_CODE"]
 
+#: The loop's control period, s (every plant steps at it; a run records one row per period).
+CONTROL_PERIOD_S = 1e-4
+
 #: Exit code of a run whose multibody simulation diverged.
 DIVERGED_EXIT_CODE = 3
 
@@ -100,8 +103,9 @@ def check_arguments(args: argparse.Namespace, force_range_n: float, supply_volta
         raise UsageError(f"--direction: must be forward or backward, got {args.direction!r}")
     if not 0.0 <= args.mu <= 1.5:
         raise UsageError(f"--mu: must be in [0, 1.5], got {args.mu:g}")
-    if args.duration is not None and not args.duration > 0:
-        raise UsageError(f"--duration: must be > 0 s, got {args.duration:g}")
+    if args.duration is not None and not args.duration >= CONTROL_PERIOD_S:
+        raise UsageError(f"--duration: must be at least one control period ({CONTROL_PERIOD_S:g} s), "
+                         f"got {args.duration:g}")
     if args.duration is not None and args.duration > 60:
         raise UsageError(f"--duration: at most 60 s, got {args.duration:g}")
     if args.demand is not None and not 0.0 <= args.demand <= force_range_n:
