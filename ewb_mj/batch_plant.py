@@ -198,7 +198,6 @@ class BatchMujocoPlant(BrakePlant):
         self._screw = int(m.tendon("screw").id)
         self._slip_tendons = np.array([m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id])
         self._spindle_dof = int(m.joint("spindle_rotation").dofadr[0])
-        self._fric_act = np.array([m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id])
 
         # --- bound data -----------------------------------------------------------------
         bt = self.batch

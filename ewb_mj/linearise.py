@@ -32,6 +32,7 @@ import mujoco
 import numpy as np
 
 from .params import BrakeParameters
+from .reduced import screw_torque_factors
 from .statics import direction_sign, settle_plant
 
 __all__ = ["MultibodyLinearisation", "linearise_multibody", "continuous_poles"]
@@ -69,9 +70,10 @@ def screw_branch_efficiency(p: BrakeParameters, branch: str) -> float:
     """The reduced model's ``screw_efficiency`` of a sliding branch of the screw (1: ideal screw)."""
     if branch not in SCREW_BRANCHES:
         raise ValueError(f"screw_branch: must be one of {', '.join(SCREW_BRANCHES)}, got {branch!r}")
-    if p.screw_model != "efficiency" or branch == "stuck":
+    if branch == "stuck":
         return 1.0
-    return p.screw_efficiency_driving if branch == "driving" else 1.0 / p.screw_efficiency_backdriving
+    drive, back = screw_torque_factors(p)
+    return 1.0 / (drive if branch == "driving" else back)
 
 
 def linearise_multibody(p: BrakeParameters, mu: float, direction: str, clamp_force_n: float,

@@ -147,7 +147,6 @@ class MujocoPlant(BrakePlant):
         self._touch = (m.sensor("pad_inner_normal_force").adr[0], m.sensor("pad_outer_normal_force").adr[0])
         self._screw = m.tendon("screw").id
         self._slip_tendons = [m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id]
-        self._fric_act = (m.actuator("pad_inner_friction").id, m.actuator("pad_outer_friction").id)
         self._spindle_dof = m.joint("spindle_rotation").dofadr[0]
         self.pad_normal_n = np.zeros((self.batch_size, 2))
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))

@@ -101,9 +101,9 @@ def screw_band(params) -> tuple[float, float]:
     ``o = c tau_L`` with ``c = 1 - (1 / eta_f + eta_b) / 2`` (0 for the nominal
     0.80 / 0.75). The ideal screw: (0, 0).
     """
-    if params.screw_model != "efficiency":
-        return 0.0, 0.0
-    drive, back = 1.0 / params.screw_efficiency_driving, params.screw_efficiency_backdriving
+    from .reduced import screw_torque_factors
+
+    drive, back = screw_torque_factors(params)  # (1, 1) for the ideal screw: no band
     return 0.5 * (drive - back), 1.0 - 0.5 * (drive + back)
 
 

@@ -57,6 +57,7 @@ __all__ = [
     "hold_limit_force_n",
     "standstill_approach_limit_force_n",
     "regularised_envelope_force_n",
+    "screw_torque_factors",
     "self_locking_band_nm",
     "flank_force_n",
 ]
@@ -213,7 +214,7 @@ def _stall_limited_force_n(p: BrakeParameters, mu_signed: float, direction: str,
     return float(min(force, cap))
 
 
-def _screw_factors(p: BrakeParameters) -> tuple[float, float]:
+def screw_torque_factors(p: BrakeParameters) -> tuple[float, float]:
     """(1 / eta_f, eta_b) of the screw model: the motor torque per newton-metre of load torque
     when it drives the load, and when the load drives it (1, 1 for the ideal screw)."""
     if p.screw_model == "ideal":
@@ -229,14 +230,14 @@ def approach_limit_force_n(p: BrakeParameters, mu: float, direction: str) -> flo
     (mu > tan alpha) the load back-drives it and it supplies ``eta_b (L / 2 pi) |F_ax|``.
     A constant 12 V stalls the motor here (``ewb-mj simulate --controller open-loop``).
     """
-    drive, back = _screw_factors(p)
+    drive, back = screw_torque_factors(p)
     return _stall_limited_force_n(p, mu, direction, drive if mu < math.tan(p.wedge_angle_rad) else back)
 
 
 def hold_limit_force_n(p: BrakeParameters, mu: float, direction: str) -> float:
     """Largest clamp force the 12 V motor holds once it is there, N: the screw sticks while the
     motor torque lies in its band, so holding takes only ``eta_b (L / 2 pi) |F_ax|``."""
-    return _stall_limited_force_n(p, mu, direction, _screw_factors(p)[1])
+    return _stall_limited_force_n(p, mu, direction, screw_torque_factors(p)[1])
 
 
 def max_holdable_force_n(p: BrakeParameters, mu: float, direction: str) -> float:
@@ -249,14 +250,14 @@ def max_holdable_force_n(p: BrakeParameters, mu: float, direction: str) -> float
     and :func:`approach_limit_force_n` (mu > tan alpha) a force can be reached and held but
     not reduced. The result is capped at the force sensor's range (the caliper's design range).
     """
-    return _stall_limited_force_n(p, mu, direction, _screw_factors(p)[0])
+    return _stall_limited_force_n(p, mu, direction, screw_torque_factors(p)[0])
 
 
 def regularised_envelope_force_n(p: BrakeParameters, mu: float, direction: str) -> float:
     """The envelope the model had before it had stick, for comparison, N: a regularised
     screw whose loss vanished at standstill, so holding took the ideal torque
     (``max(e, 1)`` of the approach factor ``e``)."""
-    drive, back = _screw_factors(p)
+    drive, back = screw_torque_factors(p)
     factor = drive if mu < math.tan(p.wedge_angle_rad) else back
     return _stall_limited_force_n(p, mu, direction, max(factor, 1.0))
 
@@ -269,7 +270,7 @@ def standstill_approach_limit_force_n(p: BrakeParameters, mu_static: float, dire
     the spindle must supply ``cos(alpha) (tan(alpha) + mu_s) F_N`` (forward), driving the
     load, ``/ eta_f``. No self-energisation at standstill.
     """
-    return _stall_limited_force_n(p, -mu_static, direction, _screw_factors(p)[0])
+    return _stall_limited_force_n(p, -mu_static, direction, screw_torque_factors(p)[0])
 
 
 def self_locking_band_nm(p: BrakeParameters, mu_static: float, clamp_force_n: float) -> tuple[float, float]:

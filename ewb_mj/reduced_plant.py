@@ -18,7 +18,7 @@ import numpy as np
 
 from .params import BrakeParameters
 from .plant import BrakePlant, Measurement
-from .reduced import ReducedModel, reduced_model
+from .reduced import ReducedModel, reduced_model, screw_torque_factors
 
 __all__ = ["ReducedPlant", "region_screw_efficiency"]
 
@@ -28,11 +28,8 @@ def region_screw_efficiency(params: BrakeParameters, mu_signed: float) -> float:
     signed mu (negative when the friction pushes the wedge out): ``eta_f`` while the motor
     pushes the wedge in against the load (``mu_signed < tan alpha``), ``1 / eta_b`` while the
     wedge's pull drives the motor; 1 for the ideal screw."""
-    if params.screw_model != "efficiency":
-        return 1.0
-    if mu_signed < math.tan(params.wedge_angle_rad):
-        return params.screw_efficiency_driving
-    return 1.0 / params.screw_efficiency_backdriving
+    drive, back = screw_torque_factors(params)
+    return 1.0 / (drive if mu_signed < math.tan(params.wedge_angle_rad) else back)
 
 
 class ReducedPlant(BrakePlant):

@@ -26,6 +26,7 @@ from .reduced import (
     flank_force_n,
     hold_limit_force_n,
     max_holdable_force_n,
+    screw_torque_factors,
     self_locking_band_nm,
     standstill_approach_limit_force_n,
     static_operating_point,
@@ -75,10 +76,8 @@ class RigServo:
         # The approach: the motor drives the load when the axial force opposes the
         # wedge's travel (mu < tan alpha), else the wedge's pull back-drives it.
         drives = self.op["spindle_force_axial_n"] * self.op["motor_angle_rad"] > 0
-        if p.screw_model != "efficiency":
-            self.approach_efficiency = 1.0
-        else:
-            self.approach_efficiency = 1.0 / p.screw_efficiency_driving if drives else p.screw_efficiency_backdriving
+        drive, back = screw_torque_factors(p)
+        self.approach_efficiency = drive if drives else back
 
     def target_n(self, t_s: float) -> float:
         """The force the ramp asks for at ``t_s``, N (the demand once the ramp is done)."""
