@@ -8,7 +8,7 @@ Usage::
     python bench/run_bench.py --profile prof.txt [--controller cascaded] [--batch 1]
                                               # pyinstrument profile of one 0.2 s closed-loop run
 
-The figures are those of :func:`ewb_mj.bench.run_benchmark`; see its module docstring.
+The figures are those of :func:`ewb_mj.studies.bench.run_benchmark`; see its module docstring.
 """
 
 from __future__ import annotations
@@ -24,17 +24,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 def profile(controller: str, batch: int, duration_s: float) -> str:
     """Text profile (pyinstrument) of one closed-loop step-scenario run in the Python loop: on
-    :class:`~ewb_mj.mujoco_plant.MujocoPlant` for one simulation (``native=False``; the compiled
+    :class:`~ewb_mj.plants.multibody.MujocoPlant` for one simulation (``native=False``; the compiled
     loop shows as one frame), on the batched plant for a batch."""
     import numpy as np
     from pyinstrument import Profiler
 
-    from controllers import make_controller
-    from ewb_mj.batch_plant import BatchMujocoPlant
-    from ewb_mj.mujoco_plant import MujocoPlant
-    from ewb_mj.params import nominal_parameters
-    from ewb_mj.runner import run_closed_loop
-    from ewb_mj.scenarios import build_scenario
+    from ewb_mj.controllers import make_controller
+    from ewb_mj.loop.runner import run_closed_loop
+    from ewb_mj.loop.scenarios import build_scenario
+    from ewb_mj.model.params import nominal_parameters
+    from ewb_mj.plants.batched import BatchMujocoPlant
+    from ewb_mj.plants.multibody import MujocoPlant
 
     p = nominal_parameters()
     scenario = build_scenario("step", p, duration_s=duration_s)
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         args.profile.write_text(text)
         sys.stdout.write(text)
         return 0
-    from ewb_mj.bench import format_table, run_benchmark
+    from ewb_mj.studies.bench import format_table, run_benchmark
 
     result = run_benchmark(quick=args.quick, repeats=args.repeats)
     if args.json is not None:

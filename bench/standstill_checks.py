@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers import make_controller
-from ewb_mj.params import nominal_parameters
-from ewb_mj.reduced import approach_limit_force_n
-from ewb_mj.runner import make_plant, run_closed_loop
-from ewb_mj.scenarios import T_POWER_CUT_S, build_scenario
+from ewb_mj.controllers import make_controller
+from ewb_mj.loop.runner import make_plant, run_closed_loop
+from ewb_mj.loop.scenarios import T_POWER_CUT_S, build_scenario
+from ewb_mj.model.params import nominal_parameters
+from ewb_mj.model.reduced import approach_limit_force_n
 
 
 def run(p, name, controller="state-feedback", **kw):

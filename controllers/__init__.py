@@ -9,18 +9,18 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from .base import BrakeController
+    from ewb_mj.controllers.base import BrakeController
 
 __all__ = ["BrakeController", "REGISTRY", "CONTROLLER_DESCRIPTIONS", "CONTROLLER_NAMES", "FORCE_CONTROLLER_NAMES",
            "make_controller"]
 
 #: Registry: name -> "module:factory". Factories take (params, base_period_s, **options).
 _REGISTRY: dict[str, str] = {
-    "cascaded": "controllers.cascaded:make_cascaded",
-    "state-feedback": "controllers.state_feedback:make_state_feedback",
-    "state-feedback-no-pi": "controllers.state_feedback:make_state_feedback_no_pi",
-    "hybrid": "controllers.hybrid:make_hybrid",
-    "open-loop": "controllers.open_loop:make_open_loop",
+    "cascaded": "ewb_mj.controllers.cascaded:make_cascaded",
+    "state-feedback": "ewb_mj.controllers.state_feedback:make_state_feedback",
+    "state-feedback-no-pi": "ewb_mj.controllers.state_feedback:make_state_feedback_no_pi",
+    "hybrid": "ewb_mj.controllers.hybrid:make_hybrid",
+    "open-loop": "ewb_mj.controllers.open_loop:make_open_loop",
 }
 
 #: One line per built-in controller, for ``--help``.
@@ -53,7 +53,7 @@ def __getattr__(name: str):
     """``BrakeController`` on first use: the registry and the descriptions load without the
     plants (``ewb-mj --help`` starts fast)."""
     if name == "BrakeController":
-        from .base import BrakeController
+        from ewb_mj.controllers.base import BrakeController
 
         return BrakeController
     raise AttributeError(f"module 'controllers' has no attribute {name!r}")

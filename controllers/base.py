@@ -2,7 +2,7 @@
 
 A controller knows only what a wheel control unit knows: the force demand, the
 wheel's direction of rotation, and the measured clamp force, motor angle and
-motor current (:class:`ewb_mj.plant.Measurement`). It never sees true states.
+motor current (:class:`ewb_mj.plants.interface.Measurement`). It never sees true states.
 Everything is vectorised over a leading batch axis of size ``B``.
 
 The runner calls :meth:`BrakeController.update` once per plant control period
@@ -17,7 +17,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from ewb_mj.plant import Measurement
+from ewb_mj.plants.interface import Measurement
 
 __all__ = ["BrakeController"]
 
@@ -31,7 +31,7 @@ class BrakeController(ABC):
       measurement, before the first update), :meth:`set_trajectory_mode` (the
       scenario's ``"comfort"`` or ``"abs"``; ignored without a trajectory generator);
     * :attr:`current_demand_a` (the inner loop's current demand, NaN without one);
-    * :meth:`native_parts` (a compiled base sample for :mod:`ewb_mj.native_loop`, or None:
+    * :meth:`native_parts` (a compiled base sample for :mod:`ewb_mj.loop.compiled`, or None:
       the Python loop runs the controller) and :attr:`sample_index` (the next base sample);
     * :meth:`linear_margin` (the stability margin of its linearised closed loop, for the
       sweeps' verdict; ``(nan, "none", None)`` when it has no linear analysis).
@@ -74,7 +74,7 @@ class BrakeController(ABC):
         return np.full(self.batch_size, np.nan)
 
     def native_parts(self):
-        """The compiled base sample (:class:`ewb_mj.native_loop.NativeParts`), or None: a
+        """The compiled base sample (:class:`ewb_mj.loop.compiled.NativeParts`), or None: a
         controller without one runs in the Python loop."""
         return None
 

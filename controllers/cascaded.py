@@ -20,13 +20,13 @@ ones decimated from the base period ``base_period_s``):
   demand to +-``current_limit_a``; the integral stops while the demand or the
   voltage is clipped.
 * **force loop** (default 1 kHz): the trajectory generator
-  (:class:`controllers.trajectory.TrajectoryGenerator`) shapes the demand; the
+  (:class:`ewb_mj.controllers.trajectory.TrajectoryGenerator`) shapes the demand; the
   loop is a PID on the force error, gain-scheduled by the nominal static motor
   travel per newton ``d theta / d F`` (so its crossover is
   ``force_bandwidth_rad_s`` at every force, also with the nonlinear caliper),
   with a filtered derivative, a rate feed-forward ``(d theta / d F) dF_traj/dt``
   and a current feed-forward (the static holding current and the acceleration
-  torque) from :func:`ewb_mj.reduced.static_operating_point` at a *nominal*
+  torque) from :func:`ewb_mj.model.reduced.static_operating_point` at a *nominal*
   mu (the controller never knows the true mu).
 
 Sign allocation: the controller works on ``phi = sigma theta``, the motor angle
@@ -47,19 +47,29 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from typing import NamedTuple
 
 import numba
 import numpy as np
-from scipy.signal import cont2discrete, place_poles
 
-from ewb_mj.native import interp_scalar
-from ewb_mj.native_loop import NativeParts, measurement_arrays, run_steps
-from ewb_mj.params import BrakeParameters
-from ewb_mj.plant import Measurement
-from ewb_mj.reduced import reduced_model, static_operating_point
-
-from .base import BrakeController
-from .trajectory import TrajectoryGenerator, tg_diagnose_member, tg_update_member
+from ewb_mj.controllers.base import BrakeController
+from ewb_mj.controllers.closed_loop import NativeParts, measurement_arrays, run_steps
+from ewb_mj.controllers.inner_loops import (
+    ANGLE_ROW,
+    LOAD_ROW,
+    SPEED_ROW,
+    CurrentLoop,
+    CurrentLoopArrays,
+    ObserverArrays,
+    SpeedObserver,
+    current_loop_update,
+    observer_update,
+)
+from ewb_mj.controllers.trajectory import TrajectoryArrays, TrajectoryGenerator, tg_diagnose_member, tg_update_member
+from ewb_mj.model.interpolation import interp_scalar
+from ewb_mj.model.params import BrakeParameters
+from ewb_mj.model.reduced import reduced_model, static_operating_point
+from ewb_mj.plants.interface import Measurement
 
 __all__ = [
     "CascadedOptions",
@@ -132,51 +142,75 @@ def static_force_table(p: BrakeParameters, mu: float, direction: str,
 # --- compiled inner loops -------------------------------------------------------------------
 # The base-rate parts of the cascade (observer, rate loop, current loop) are numba kernels
 # over the batch, updating the controller's arrays in place: the one implementation, called
-# by CascadedController.update and by the compiled closed loop (ewb_mj.native_loop) alike.
+# by CascadedController.update and by the compiled closed loop (ewb_mj.loop.compiled) alike.
 
 #: Rows of the controller's float state array (shape (len, B)) shared with the kernels.
 INNER_ROWS = ("force_sum_n", "rate_demand_rad_s", "current_ff_a", "accel_ff_a", "rate_integral_a",
               "current_demand_a", "voltage_v")
 _FORCE_SUM, _RATE_DEMAND, _CURRENT_FF, _ACCEL_FF, _RATE_INTEGRAL, _CURRENT_DEMAND, _VOLTAGE = range(7)
+class RateLoopGains(NamedTuple):
+    """The PI rate loop's constants."""
+
+    kp_a_s_per_rad: float
+    ki_t_a_per_rad: float  # ki times the rate period
+    load_compensation: float
+    torque_constant_nm_per_a: float
+    current_limit_a: float
 
 
-@numba.njit(cache=True, inline="always")
-def observer_update(state, predicted, ad, bd, gain, angle_rad, current_a):  # pragma: no cover
-    """Speed observer, one sample for a batch: correct the prediction with the encoder
-    angle, then predict the next sample with the current (``state``, ``predicted``: (3, B))."""
-    for b in range(state.shape[1]):
-        p0, p1, p2 = predicted[0, b], predicted[1, b], predicted[2, b]
-        e = angle_rad[b] - p0
-        x0, x1, x2 = p0 + gain[0] * e, p1 + gain[1] * e, p2 + gain[2] * e
-        state[0, b], state[1, b], state[2, b] = x0, x1, x2
-        i = current_a[b]
-        predicted[0, b] = ad[0, 0] * x0 + ad[0, 1] * x1 + ad[0, 2] * x2 + bd[0] * i
-        predicted[1, b] = ad[1, 0] * x0 + ad[1, 1] * x1 + ad[1, 2] * x2 + bd[1] * i
-        predicted[2, b] = ad[2, 0] * x0 + ad[2, 1] * x1 + ad[2, 2] * x2 + bd[2] * i
+class ForceLoopConfig(NamedTuple):
+    """The force loop's constants."""
+
+    force_period_s: float
+    direction_debounce_s: float
+    force_derivative_filter_rad_s: float
+    derivative_alpha: float
+    force_deadband_n: float
+    force_deadband_relative: float
+    force_bandwidth_rad_s: float
+    derivative_gain_s: float
+    force_integral_zero_rad_s: float
+    release_guard_gain_per_s: float
+    max_motor_speed_rad_s: float
+    j_over_k: float
 
 
-@numba.njit(cache=True, inline="always")
-def current_loop_update(integral_v, saturated, gains, demand_a, current_a, speed_rad_s, voltage_v):  # pragma: no cover
-    """PI current loop, one sample for a batch: back-EMF feed-forward, +-U_bat clip and
-    conditional integration (no integration that would drive further into the limit).
-    ``gains``: ``(kp, ki dt, k_M, U_bat)``; the voltage is written into ``voltage_v``."""
-    kp, ki_dt, k_emf, limit = gains[0], gains[1], gains[2], gains[3]
-    for b in range(integral_v.shape[0]):
-        error = demand_a[b] - current_a[b]
-        unclipped = kp * error + integral_v[b] + k_emf * speed_rad_s[b]
-        voltage = min(max(unclipped, -limit), limit)
-        sat = voltage != unclipped
-        saturated[b] = sat
-        if not (sat and error * unclipped > 0.0):
-            integral_v[b] = min(max(integral_v[b] + ki_dt * error, -2.0 * limit), 2.0 * limit)
-        voltage_v[b] = voltage
+class Decimation(NamedTuple):
+    """Base samples per sample of the rate, current and force loops."""
+
+    n_rate: int
+    n_current: int
+    n_force: int
+
+
+class CascadedArrays(NamedTuple):
+    """Everything the cascade's kernels read and update in place
+    (:meth:`CascadedController.inner_arrays`)."""
+
+    observer: ObserverArrays
+    rows: np.ndarray  # (len(INNER_ROWS), B)
+    force_samples: np.ndarray  # (1,) int: readings in the force sum since the force loop's last sample
+    decimation: Decimation
+    rate_limited: np.ndarray  # bool (B,)
+    current_loop: CurrentLoopArrays
+    rate_gains: RateLoopGains
+    force_state: np.ndarray  # (len(FORCE_ROWS), B)
+    trajectory_n: np.ndarray
+    diagnosis_flag: np.ndarray
+    diagnosis_time_s: np.ndarray
+    trajectory: TrajectoryArrays
+    grid_n: np.ndarray  # force grid of the feed-forward tables, N
+    table_forward: np.ndarray  # (3, grid): phi(F), dphi/dF, i(F) at the nominal mu
+    table_backward: np.ndarray
+    force_config: ForceLoopConfig
 
 
 @numba.njit(cache=True, inline="always")
 def rate_loop_update(rows, rate_limited, current_saturated, speed_rad_s, load_torque_nm, gains):  # pragma: no cover
     """PI rate loop with the observer's load torque fed forward, one sample for a batch.
-    ``rows``: the :data:`INNER_ROWS` array; ``gains``: ``(kp, ki T_rate, load compensation c, k_M, I_max)``."""
-    kp, ki_t, c, k_m, limit = gains[0], gains[1], gains[2], gains[3], gains[4]
+    ``rows``: the :data:`INNER_ROWS` array; ``gains``: :class:`RateLoopGains`."""
+    kp, ki_t, c, k_m, limit = (gains.kp_a_s_per_rad, gains.ki_t_a_per_rad, gains.load_compensation,
+                               gains.torque_constant_nm_per_a, gains.current_limit_a)
     for b in range(rows.shape[1]):
         error = rows[_RATE_DEMAND, b] - speed_rad_s[b]
         # Disturbance feed-forward: the observer's load torque (wedge, screw) cancelled at the motor.
@@ -195,12 +229,12 @@ def rate_loop_update(rows, rate_limited, current_saturated, speed_rad_s, load_to
 @numba.njit(cache=True, inline="always")
 def cascaded_before_force_loop(k, inner, angle_rad, current_a, force_n):  # pragma: no cover
     """Base sample ``k``, the part before the force loop: observer update and the force
-    reading's decimation sum (``inner``: :meth:`CascadedController.inner_arrays`)."""
-    rows, counts = inner[5], inner[6]
-    observer_update(inner[0], inner[1], inner[2], inner[3], inner[4], angle_rad, current_a)
+    reading's decimation sum (``inner``: :class:`CascadedArrays`)."""
+    rows = inner.rows
+    observer_update(inner.observer, angle_rad, current_a)
     for b in range(rows.shape[1]):
         rows[_FORCE_SUM, b] += force_n[b]
-    counts[0] += 1
+    inner.force_samples[0] += 1
 
 
 @numba.njit(cache=True, inline="always")
@@ -208,13 +242,11 @@ def cascaded_after_force_loop(k, inner, current_a, voltage_v, current_demand_a):
     """Base sample ``k``, the part after the force loop: the rate loop (every ``n_rate``
     samples) and the current loop (every ``n_current``); the voltage goes into ``voltage_v``,
     the current demand into ``current_demand_a``."""
-    state, rows, counts, rate_limited = inner[0], inner[5], inner[6], inner[7]
-    integral_v, saturated, rate_gains, current_gains = inner[8], inner[9], inner[10], inner[11]
-    if k % counts[1] == 0:
-        rate_loop_update(rows, rate_limited, saturated, state[1], state[2], rate_gains)
-    if k % counts[2] == 0:
-        current_loop_update(integral_v, saturated, current_gains, rows[_CURRENT_DEMAND], current_a, state[1],
-                            rows[_VOLTAGE])
+    state, rows, loop = inner.observer.state, inner.rows, inner.current_loop
+    if k % inner.decimation.n_rate == 0:
+        rate_loop_update(rows, inner.rate_limited, loop.saturated, state[SPEED_ROW], state[LOAD_ROW], inner.rate_gains)
+    if k % inner.decimation.n_current == 0:
+        current_loop_update(loop, rows[_CURRENT_DEMAND], current_a, state[SPEED_ROW], rows[_VOLTAGE])
     for b in range(rows.shape[1]):
         voltage_v[b] = rows[_VOLTAGE, b]
         current_demand_a[b] = rows[_CURRENT_DEMAND, b]
@@ -223,10 +255,11 @@ def cascaded_after_force_loop(k, inner, current_a, voltage_v, current_demand_a):
 #: Rows of the force loop's state array (shape (len, B)).
 FORCE_ROWS = ("direction_sign", "opposite_direction_s", "force_integral_rad_s", "derivative_state_n")
 _SIGN, _OPPOSITE, _FORCE_INTEGRAL, _DERIVATIVE = range(4)
-#: Layout of the force loop's ``config`` array.
-FORCE_CONFIG = ("force_period_s", "direction_debounce_s", "force_derivative_filter_rad_s", "derivative_alpha",
-                "force_deadband_n", "force_deadband_relative", "force_bandwidth_rad_s", "derivative_gain_s",
-                "force_integral_zero_rad_s", "release_guard_gain_per_s", "max_motor_speed_rad_s", "j_over_k")
+#: Names of the force loop's constants, in order.
+FORCE_CONFIG = ForceLoopConfig._fields
+#: Rows of the feed-forward tables.
+FEEDFORWARD_ROWS = ("motor_angle_rad", "motor_angle_per_n", "holding_current_a")
+_PHI, _DPHI_DF, _CURRENT = range(3)
 
 
 @numba.njit(cache=True, inline="always")
@@ -237,16 +270,21 @@ def cascaded_force_loop(t_s, inner, demand_n, wheel_direction):  # pragma: no co
     Sign allocation (debounced wheel direction), trajectory generator with diagnosis,
     gain-scheduled PID with rate and current feed-forward, release guard, speed limit
     and conditional integration; writes the rate demand and the feed-forwards into the
-    rows of the base-rate loops. ``inner``: :meth:`CascadedController.inner_arrays`.
+    rows of the base-rate loops. ``inner``: :class:`CascadedArrays`.
     """
-    state, rows, counts, rate_limited = inner[0], inner[5], inner[6], inner[7]
-    fs, trajectory_log, flag_log, time_log, tg = inner[12], inner[13], inner[14], inner[15], inner[16]
-    grid, table_fwd, table_bwd, cfg = inner[17], inner[18], inner[19], inner[20]
-    tg_traj, tg_rate, tg_accel, tg_flag, tg_time = tg[0], tg[1], tg[2], tg[3], tg[4]
-    dt, debounce, wf, alpha = cfg[0], cfg[1], cfg[2], cfg[3]
-    band0, band_rel, fb, kd, fi, guard_gain, w_max, j_over_k = (cfg[4], cfg[5], cfg[6], cfg[7], cfg[8], cfg[9],
-                                                                cfg[10], cfg[11])
-    n = counts[0]
+    state, rows, rate_limited, fs = inner.observer.state, inner.rows, inner.rate_limited, inner.force_state
+    trajectory_log, flag_log, time_log, tg = inner.trajectory_n, inner.diagnosis_flag, inner.diagnosis_time_s, \
+        inner.trajectory
+    grid, table_fwd, table_bwd, cfg = inner.grid_n, inner.table_forward, inner.table_backward, inner.force_config
+    tg_traj, tg_rate, tg_accel, tg_flag, tg_time = tg.trajectory_n, tg.rate_n_s, tg.acceleration_n_s2, \
+        tg.diagnosis_flag, tg.diagnosis_time_s
+    dt, debounce, wf, alpha = cfg.force_period_s, cfg.direction_debounce_s, cfg.force_derivative_filter_rad_s, \
+        cfg.derivative_alpha
+    band0, band_rel, fb, kd = cfg.force_deadband_n, cfg.force_deadband_relative, cfg.force_bandwidth_rad_s, \
+        cfg.derivative_gain_s
+    fi, guard_gain, w_max, j_over_k = cfg.force_integral_zero_rad_s, cfg.release_guard_gain_per_s, \
+        cfg.max_motor_speed_rad_s, cfg.j_over_k
+    n = inner.force_samples[0]
     for b in range(rows.shape[1]):
         force = rows[_FORCE_SUM, b] / n
         rows[_FORCE_SUM, b] = 0.0
@@ -274,10 +312,10 @@ def cascaded_force_loop(t_s, inner, demand_n, wheel_direction):  # pragma: no co
         time_log[b] = tg_time[b]
         rate, accel = tg_rate[b], tg_accel[b]
         table = table_fwd if sigma >= 0 else table_bwd
-        phi_static = interp_scalar(traj, grid, table[0])
-        dphi_dforce = interp_scalar(traj, grid, table[1])
-        current_static = interp_scalar(traj, grid, table[2])
-        phi = sigma * state[0, b]
+        phi_static = interp_scalar(traj, grid, table[_PHI])
+        dphi_dforce = interp_scalar(traj, grid, table[_DPHI_DF])
+        current_static = interp_scalar(traj, grid, table[_CURRENT])
+        phi = sigma * state[ANGLE_ROW, b]
         # Filtered derivative of the measured force (D part).
         force_rate = wf * (force - fs[_DERIVATIVE, b])
         fs[_DERIVATIVE, b] += alpha * (force - fs[_DERIVATIVE, b])
@@ -310,7 +348,7 @@ def cascaded_force_loop(t_s, inner, demand_n, wheel_direction):  # pragma: no co
         # Current feed-forward: holding current at the nominal mu plus the acceleration torque.
         rows[_CURRENT_FF, b] = current_static
         rows[_ACCEL_FF, b] = sigma * j_over_k * dphi_dforce * accel
-    counts[0] = 0
+    inner.force_samples[0] = 0
 
 
 @numba.njit(cache=True)
@@ -318,93 +356,17 @@ def cascaded_step(k, t_s, inner, demand_n, force_n, angle_rad, current_a, wheel_
                   current_demand_a):  # pragma: no cover
     """Base sample ``k`` at ``t_s`` of the whole cascade for a batch: observer and force sum,
     the force loop (every ``n_force`` samples), the rate and current loops. Writes the motor
-    voltage and the current demand. ``inner``: :meth:`CascadedController.inner_arrays`."""
+    voltage and the current demand. ``inner``: :class:`CascadedArrays`."""
     cascaded_before_force_loop(k, inner, angle_rad, current_a, force_n)
-    if k % inner[6][3] == 0:
+    if k % inner.decimation.n_force == 0:
         cascaded_force_loop(t_s, inner, demand_n, wheel_direction)
     cascaded_after_force_loop(k, inner, current_a, voltage_v, current_demand_a)
 
 
 @numba.njit(cache=True)
 def cascaded_closed_loop(k0, n, inner, run):  # pragma: no cover
-    """:func:`ewb_mj.native_loop.run_steps` with the cascade (compiled once, cached)."""
+    """:func:`ewb_mj.loop.compiled.run_steps` with the cascade (compiled once, cached)."""
     return run_steps(k0, n, cascaded_step, inner, run)
-
-
-class SpeedObserver:
-    """Luenberger observer of motor angle, speed and load torque from encoder and current.
-
-    Model: ``J omega' = k_M i - D_M omega + tau_load`` with ``tau_load`` constant;
-    discretised with a zero-order hold at ``period_s``; "current" form (the
-    estimate at sample k uses the encoder reading of sample k).
-    """
-
-    def __init__(self, p: BrakeParameters, period_s: float, bandwidth_rad_s: float) -> None:
-        j, dm, k = p.motor_inertia_kg_m2, p.motor_damping_nm_s_per_rad, p.motor_torque_constant_nm_per_a
-        a_c = np.array([[0.0, 1.0, 0.0], [0.0, -dm / j, 1.0 / j], [0.0, 0.0, 0.0]])
-        b_c = np.array([[0.0], [k / j], [0.0]])
-        c = np.array([[1.0, 0.0, 0.0]])
-        ad, bd, _, _, _ = cont2discrete((a_c, b_c, c, np.zeros((1, 1))), period_s, method="zoh")
-        poles = np.exp(-bandwidth_rad_s * period_s * np.array([1.0, 1.15, 1.3]))
-        gain = place_poles(ad.T, (c @ ad).T, poles).gain_matrix.T  # (3, 1)
-        # Column layout (3, B): one column per simulation.
-        self._ad, self._bd, self._gain = ad.copy(), bd[:, 0].copy(), gain[:, 0].copy()
-        self.state = np.zeros((3, 0))
-        self._predicted = self.state
-
-    def reset(self, angle_rad: np.ndarray) -> None:
-        """Start at rest at the given angle (the arrays are reallocated only for a new batch size)."""
-        b = len(angle_rad)
-        if self.state.shape[1] != b:
-            self.state = np.zeros((3, b))
-            self._predicted = np.zeros((3, b))
-        self.state[:] = 0.0
-        self.state[0] = angle_rad
-        self._predicted[:] = self.state
-
-    @property
-    def arrays(self) -> tuple[np.ndarray, ...]:
-        """``(state, predicted, Ad, Bd, gain)`` for :func:`observer_update` (updated in place)."""
-        return self.state, self._predicted, self._ad, self._bd, self._gain
-
-    @property
-    def speed_rad_s(self) -> np.ndarray:
-        """Estimated motor speed, rad/s."""
-        return self.state[1]
-
-    @property
-    def angle_rad(self) -> np.ndarray:
-        """Estimated motor angle, rad."""
-        return self.state[0]
-
-    @property
-    def load_torque_nm(self) -> np.ndarray:
-        """Estimated load torque on the rotor (wedge through the screw, losses), N m."""
-        return self.state[2]
-
-
-class CurrentLoop:
-    """PI current control with back-EMF feed-forward, +-U_bat limit and anti-windup.
-
-    ``kp = L_M w_c``, ``ki = R_M w_c``: the PI zero cancels the winding pole.
-    The inner loop of the cascade, also usable by other controllers (hybrid).
-    """
-
-    def __init__(self, p: BrakeParameters, period_s: float, bandwidth_rad_s: float) -> None:
-        self.period_s = float(period_s)
-        self.kp_v_per_a = p.motor_inductance_h * bandwidth_rad_s
-        self.ki_v_per_a_s = p.motor_resistance_ohm * bandwidth_rad_s
-        self._ki_dt = self.ki_v_per_a_s * self.period_s
-        self.back_emf_v_s_per_rad = p.motor_torque_constant_nm_per_a
-        self.voltage_limit_v = p.supply_voltage_v
-        self.integral_v = np.zeros(0)
-        self.saturated = np.zeros(0, dtype=bool)
-        #: ``(kp, ki dt, back-EMF constant, voltage limit)`` for :func:`current_loop_update`.
-        self.gains = np.array([self.kp_v_per_a, self._ki_dt, self.back_emf_v_s_per_rad, self.voltage_limit_v])
-
-    def reset(self, batch_size: int) -> None:
-        self.integral_v = np.zeros(batch_size)
-        self.saturated = np.zeros(batch_size, dtype=bool)
 
 
 class CascadedController(BrakeController):
@@ -450,13 +412,22 @@ class CascadedController(BrakeController):
         for direction, sign in (("forward", 1.0), ("backward", -1.0)):
             phi, current = static_force_table(p, o.nominal_mu, direction, self._grid_n)
             self._tables[sign] = np.array([phi, np.gradient(phi, self._grid_n), current])
-        self._force_config = np.array([
-            o.force_period_s, o.direction_debounce_s, o.force_derivative_filter_rad_s, self._derivative_alpha,
-            o.force_deadband_n, o.force_deadband_relative, o.force_bandwidth_rad_s,
-            o.force_bandwidth_rad_s * o.force_derivative_time_s, o.force_integral_zero_rad_s,
-            o.release_guard_gain_per_s, o.max_motor_speed_rad_s, self._j_over_k])
-        self._rate_gains = np.array([self.rate_kp_a_s_per_rad, self.rate_ki_a_per_rad * o.rate_period_s,
-                                     o.load_compensation, p.motor_torque_constant_nm_per_a, o.current_limit_a])
+        self._force_config = ForceLoopConfig(
+            force_period_s=o.force_period_s, direction_debounce_s=o.direction_debounce_s,
+            force_derivative_filter_rad_s=o.force_derivative_filter_rad_s, derivative_alpha=self._derivative_alpha,
+            force_deadband_n=o.force_deadband_n, force_deadband_relative=o.force_deadband_relative,
+            force_bandwidth_rad_s=o.force_bandwidth_rad_s,
+            derivative_gain_s=o.force_bandwidth_rad_s * o.force_derivative_time_s,
+            force_integral_zero_rad_s=o.force_integral_zero_rad_s,
+            release_guard_gain_per_s=o.release_guard_gain_per_s, max_motor_speed_rad_s=o.max_motor_speed_rad_s,
+            j_over_k=self._j_over_k)
+        self._force_config = ForceLoopConfig(*(float(v) for v in self._force_config))  # floats for the kernels
+        self._rate_gains = RateLoopGains(
+            kp_a_s_per_rad=float(self.rate_kp_a_s_per_rad),
+            ki_t_a_per_rad=float(self.rate_ki_a_per_rad * o.rate_period_s),
+            load_compensation=float(o.load_compensation),
+            torque_constant_nm_per_a=float(p.motor_torque_constant_nm_per_a), current_limit_a=float(o.current_limit_a))
+        self._decimation = Decimation(self._n_rate, self._n_current, self._n_force)
         self.reset(1)
 
     def _ratio(self, period_s: float, name: str) -> int:
@@ -482,8 +453,8 @@ class CascadedController(BrakeController):
         self.observer.reset(np.zeros(b))
         #: The base-rate loops' float states (rows :data:`INNER_ROWS`), shape (7, B).
         self._rows = np.zeros((len(INNER_ROWS), b))
-        #: ``(samples in the force sum, rate, current and force decimation)``.
-        self._counts = np.array([0, self._n_rate, self._n_current, self._n_force], dtype=np.int64)
+        #: Readings in the force sum since the force loop's last sample.
+        self._force_samples = np.zeros(1, dtype=np.int64)
         self._rate_limited = np.zeros(b, dtype=bool)
         #: The force loop's states (rows :data:`FORCE_ROWS`), shape (4, B).
         self._force_state = np.zeros((len(FORCE_ROWS), b))
@@ -504,17 +475,15 @@ class CascadedController(BrakeController):
         """Motor current demand of the rate loop, A (after limiting)."""
         return self._rows[_CURRENT_DEMAND]
 
-    def inner_arrays(self) -> tuple:
-        """The arrays the compiled base-rate loops read and update in place:
-        ``(observer state, predicted, Ad, Bd, gain, rows, counts, rate_limited,
-        current integral, current saturated, rate gains, current gains, force-loop state,
-        trajectory_n, diagnosis_flag, diagnosis_time_s, trajectory generator's arrays,
-        force grid, forward table, backward table, force-loop config)``."""
-        cl = self.current_loop
-        return (*self.observer.arrays, self._rows, self._counts, self._rate_limited, cl.integral_v, cl.saturated,
-                self._rate_gains, cl.gains, self._force_state, self.trajectory_n, self.diagnosis_flag,
-                self.diagnosis_time_s, self.trajectory.arrays, self._grid_n, self._tables[1.0], self._tables[-1.0],
-                self._force_config)
+    def inner_arrays(self) -> CascadedArrays:
+        """The :class:`CascadedArrays` the compiled loops read and update in place."""
+        return CascadedArrays(
+            observer=self.observer.arrays, rows=self._rows, force_samples=self._force_samples,
+            decimation=self._decimation, rate_limited=self._rate_limited, current_loop=self.current_loop.arrays,
+            rate_gains=self._rate_gains, force_state=self._force_state, trajectory_n=self.trajectory_n,
+            diagnosis_flag=self.diagnosis_flag, diagnosis_time_s=self.diagnosis_time_s,
+            trajectory=self.trajectory.arrays, grid_n=self._grid_n, table_forward=self._tables[1.0],
+            table_backward=self._tables[-1.0], force_config=self._force_config)
 
     def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:
         m = measurement
@@ -546,7 +515,7 @@ class CascadedController(BrakeController):
         return top, "max_pole_real_rad_s", bool(top < 0.0)
 
     def native_parts(self) -> NativeParts:
-        """The compiled cascade for :mod:`ewb_mj.native_loop`."""
+        """The compiled cascade for :mod:`ewb_mj.loop.compiled`."""
         return NativeParts(cascaded_step, cascaded_closed_loop, self.inner_arrays(), self.trajectory_n,
                            self.diagnosis_flag)
 
@@ -573,7 +542,7 @@ def closed_loop_poles(params: BrakeParameters, mu: float, direction: str = "forw
     """Continuous-time poles of the cascade around the reduced model, rad/s.
 
     A linear check of the rate loop's design: current PI, rate PI and the force
-    loop's proportional part around :func:`ewb_mj.reduced.reduced_model` at the
+    loop's proportional part around :func:`ewb_mj.model.reduced.reduced_model` at the
     given mu (true speed instead of the observer; sampling neglected). Sorted by
     real part, largest first.
     """

@@ -7,8 +7,8 @@ demand (the closed current loop ``i' = w_c (i_ref - i)`` replaces the winding
 equation), at
 ``sample_time_s`` (1 ms by default); its output is a current demand, limited
 simply by clipping it (the cascade's way), and the cascade's PI current loop
-(:class:`controllers.cascaded.CurrentLoop`, :func:`controllers.cascaded.current_loop_update`,
-called from :func:`controllers.state_feedback.state_feedback_step`) turns it into
+(:class:`ewb_mj.controllers.cascaded.CurrentLoop`, :func:`ewb_mj.controllers.cascaded.current_loop_update`,
+called from :func:`ewb_mj.controllers.state_feedback.state_feedback_step`) turns it into
 the motor voltage every base period.
 """
 
@@ -16,10 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ewb_mj.params import BrakeParameters
-
-from .cascaded import CurrentLoop
-from .state_feedback import StateFeedbackController
+from ewb_mj.controllers.inner_loops import CurrentLoop, CurrentLoopArrays
+from ewb_mj.controllers.state_feedback import StateFeedbackController
+from ewb_mj.model.params import BrakeParameters
 
 __all__ = ["HybridController", "make_hybrid"]
 
@@ -37,6 +36,8 @@ class HybridController(StateFeedbackController):
     """
 
     name = "hybrid"
+    #: The command is a current demand, clipped to +-current_limit_a, for the current loop.
+    _commands_current = True
 
     def __init__(self, params: BrakeParameters, base_period_s: float = 1e-4, *, sample_time_s: float = 1e-3,
                  current_bandwidth_rad_s: float = 3000.0, current_limit_a: float = 80.0,
@@ -51,7 +52,6 @@ class HybridController(StateFeedbackController):
         super().__init__(params, base_period_s, sample_time_s=sample_time_s, outer_pi=True,
                          current_limit_a=current_limit_a, design_options=opts, **options)
         self.name = "hybrid"
-        self._config[8] = 1.0  # the command is a current demand, clipped to +-current_limit_a
 
     def reset(self, batch_size: int) -> None:
         super().reset(batch_size)
@@ -62,9 +62,8 @@ class HybridController(StateFeedbackController):
         """Current demand of the state feedback, A (after limiting)."""
         return self.command
 
-    def _current_loop_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        cl = self.current_loop
-        return cl.integral_v, cl.saturated, cl.gains
+    def _current_loop_arrays(self) -> CurrentLoopArrays:
+        return self.current_loop.arrays
 
 
 def make_hybrid(params: BrakeParameters, base_period_s: float = 1e-4, **options) -> HybridController:

@@ -3,46 +3,53 @@
 The simplest controller there is, and the one a stall test needs: at a constant
 +12 V and mu = 0 the motor drives the wedge until its stall torque no longer
 covers the screw's load torque over its efficiency, the *approach limit* of
-:func:`ewb_mj.reduced.approach_limit_force_n` (``ewb-mj statics`` reports it).
+:func:`ewb_mj.model.reduced.approach_limit_force_n` (``ewb-mj statics`` reports it).
 It ignores the demand and every measurement; its ``trajectory_n`` is the
 demand, so the runner's columns stay meaningful, and it never raises a diagnosis.
 
 It is also the smallest example of the controller contract: ``reset``,
 ``update`` (one base period, a batch of voltages), ``start`` and
 ``sample_index`` for the compiled loop, and ``native_parts`` giving the compiled
-base sample (a numba function) so that :mod:`ewb_mj.native_loop` runs it.
+base sample (a numba function) so that :mod:`ewb_mj.loop.compiled` runs it.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from ewb_mj.native_loop import NativeParts, run_steps
-from ewb_mj.params import BrakeParameters
-from ewb_mj.plant import Measurement  # noqa: F401 - the update's argument type
+from ewb_mj.controllers.base import BrakeController
+from ewb_mj.controllers.closed_loop import NativeParts, run_steps
+from ewb_mj.model.params import BrakeParameters
+from ewb_mj.plants.interface import Measurement  # noqa: F401 - the update's argument type
 
-from .base import BrakeController
+__all__ = ["OpenLoopController", "OpenLoopArrays", "make_open_loop", "open_loop_step"]
 
-__all__ = ["OpenLoopController", "make_open_loop", "open_loop_step"]
+
+class OpenLoopArrays(NamedTuple):
+    """The open-loop controller's kernel arrays."""
+
+    voltage_v: float  # the constant terminal voltage, V
+    trajectory_n: np.ndarray  # (B,) the demand, logged as the trajectory (updated in place)
 
 
 @numba.njit(cache=True)
 def open_loop_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a, wheel_direction, voltage_v,
                    current_demand_a):  # pragma: no cover
-    """Base sample of the open-loop controller: the constant voltage ``arrays[0][0]``, V;
-    the demand as trajectory (``arrays[1]``); no current demand."""
+    """Base sample of the open-loop controller (``arrays``: :class:`OpenLoopArrays`): the
+    constant voltage, V; the demand as trajectory; no current demand."""
     for b in range(voltage_v.shape[0]):
-        voltage_v[b] = arrays[0][0]
+        voltage_v[b] = arrays.voltage_v
         current_demand_a[b] = np.nan
-        arrays[1][b] = demand_n[b]
+        arrays.trajectory_n[b] = demand_n[b]
 
 
 @numba.njit(cache=True)
 def open_loop_closed_loop(k0, n, arrays, run):  # pragma: no cover
-    """:func:`ewb_mj.native_loop.run_steps` with the open-loop step (compiled once, cached)."""
+    """:func:`ewb_mj.loop.compiled.run_steps` with the open-loop step (compiled once, cached)."""
     return run_steps(k0, n, open_loop_step, arrays, run)
 
 
@@ -65,15 +72,14 @@ class OpenLoopController(BrakeController):
         if not (isinstance(voltage_v, (int, float)) and math.isfinite(voltage_v) and abs(voltage_v) <= supply):
             raise ValueError(f"voltage: must be in [-{supply:g}, {supply:g}] V (the supply), got {voltage_v!r}")
         self.voltage_v = float(voltage_v)
-        self._voltage = np.array([self.voltage_v])
         self.sample_index = 0
 
     def reset(self, batch_size: int) -> None:
         super().reset(batch_size)
         self.sample_index = 0
 
-    def _arrays(self) -> tuple:
-        return (self._voltage, self.trajectory_n)
+    def _arrays(self) -> OpenLoopArrays:
+        return OpenLoopArrays(self.voltage_v, self.trajectory_n)
 
     def update(self, t_s: float, demand_n: np.ndarray, measurement: Measurement) -> np.ndarray:
         b = self.batch_size
@@ -85,7 +91,7 @@ class OpenLoopController(BrakeController):
         return voltage
 
     def native_parts(self) -> NativeParts:
-        """The compiled open-loop step for :mod:`ewb_mj.native_loop`."""
+        """The compiled open-loop step for :mod:`ewb_mj.loop.compiled`."""
         return NativeParts(open_loop_step, open_loop_closed_loop, self._arrays(), self.trajectory_n,
                            self.diagnosis_flag)
 

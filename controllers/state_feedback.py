@@ -4,7 +4,7 @@ a model-based current limiter.
 
 Design (:func:`design_state_feedback`, one call per parameter set)
 ------------------------------------------------------------------
-* The reduced model of :mod:`ewb_mj.reduced` at the design friction (mu = 1, the
+* The reduced model of :mod:`ewb_mj.model.reduced` at the design friction (mu = 1, the
   highest admitted: "the system can be stabilised more easily for lower mu"),
   discretised with a zero-order hold at the controller's sample time.
 * ``riccati_regulator``: ``scipy.linalg.solve_discrete_are`` for the cost
@@ -29,20 +29,23 @@ without the outer PI loop (the paper's Fig. 14).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
-from ewb_mj.native_loop import NativeParts, measurement_arrays, run_steps
-from ewb_mj.params import BrakeParameters
-from ewb_mj.plant import Measurement
-from ewb_mj.reduced import ReducedModel, reduced_model
-
-from .base import BrakeController
-from .cascaded import current_loop_update
-from .trajectory import TrajectoryGenerator, tg_diagnose_member, tg_update_member
+from ewb_mj.controllers.base import BrakeController
+from ewb_mj.controllers.closed_loop import NativeParts, measurement_arrays, run_steps
+from ewb_mj.controllers.inner_loops import CurrentLoopArrays, CurrentLoopGains, current_loop_update
+from ewb_mj.controllers.state_feedback_design import (
+    StateFeedbackDesign,
+    closed_loop_matrices,
+    closed_loop_static_gain,
+    design_state_feedback,
+)
+from ewb_mj.controllers.trajectory import TrajectoryArrays, TrajectoryGenerator, tg_diagnose_member, tg_update_member
+from ewb_mj.model.params import BrakeParameters
+from ewb_mj.plants.interface import Measurement
 
 __all__ = [
     "StateFeedbackDesign",
@@ -55,236 +58,80 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class StateFeedbackDesign:
-    """Gains of one direction's state feedback (SI units).
-
-    ``u = u_ss(F_ref) - K (x_hat - x_ss(F_ref)) - k_i z`` with ``z`` the integral
-    of ``F_ref - F_meas`` (N s) when ``integral``; ``x_hat`` from the filter-form
-    Kalman estimator ``x_hat = x_pred + L (y - C x_pred - f)``.
-    """
-
-    direction: str
-    mu_design: float
-    sample_time_s: float
-    Ad: np.ndarray
-    Bd: np.ndarray
-    ed: np.ndarray
-    C: np.ndarray
-    f: np.ndarray
-    K: np.ndarray
-    k_integral: float
-    L: np.ndarray
-    x_ss0: np.ndarray
-    x_ss1: np.ndarray
-    u_ss0: float
-    u_ss1: float
-    integral: bool
-    input_kind: str = "voltage"
-    current_bandwidth_rad_s: float = 0.0
-
-    def steady_state(self, force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Design model's steady state for clamp forces, ``(B, 5)`` and ``(B,)``."""
-        force_n = np.asarray(force_n, dtype=float)
-        return self.x_ss0 + force_n[:, None] * self.x_ss1, self.u_ss0 + self.u_ss1 * force_n
-
-
-def _steady_state_affine(model: ReducedModel) -> tuple[np.ndarray, np.ndarray, float, float]:
-    """Steady state of the continuous model as an affine function of F_N."""
-    a, b = model.A, model.B
-    n = a.shape[0]
-    m = np.zeros((n + 1, n + 1))
-    m[:n, :n] = a
-    m[:n, n] = b[:, 0]
-    m[n, :n] = model.C[0]
-    sol = []
-    for force in (0.0, 1.0):
-        rhs = np.concatenate([-model.e, [force - model.f[0]]])
-        sol.append(np.linalg.solve(m, rhs))
-    s0, s1 = sol[0], sol[1] - sol[0]
-    return s0[:n], s1[:n], float(s0[n]), float(s1[n])
-
-
-def design_state_feedback(p: BrakeParameters, *, direction: str = "forward", mu_design: float = 1.0,
-                          sample_time_s: float = 1e-4, integral: bool = True, operating_force_n: float = 10e3,
-                          force_error_scale_n: float = 50.0, speed_scale_rad_s: float = 1000.0,
-                          current_scale_a: float = 200.0, voltage_scale_v: float = 12.0,
-                          integral_scale_n_s: float = 0.5, wedge_disturbance_n: float = 2000.0,
-                          torque_disturbance_nm: float = 0.05, voltage_disturbance_v: float = 0.5,
-                          input_kind: str = "voltage", current_bandwidth_rad_s: float = 3000.0
-                          ) -> StateFeedbackDesign:
-    """Design the Riccati regulator and the Kalman filter for one direction.
-
-    Parameters
-    ----------
-    p : parameter set.
-    direction : ``"forward"`` or ``"backward"`` (the rod model, linearised at
-        ``operating_force_n``).
-    mu_design : friction coefficient of the design model.
-    sample_time_s : controller sample time, s.
-    integral : design the force integral into the regulator (LQI).
-    force_error_scale_n, speed_scale_rad_s, current_scale_a, voltage_scale_v,
-    integral_scale_n_s : output weighting ``W = diag(1/scale^2)``, ``r = 1/voltage_scale^2``.
-    wedge_disturbance_n, torque_disturbance_nm, voltage_disturbance_v :
-        process noise of the Kalman filter (1 sigma per sample), as a force on
-        the wedge, a torque on the rotor and a voltage on the winding.
-    input_kind : ``"voltage"`` (the full model, u = motor voltage) or
-        ``"current"`` (the hybrid: the input is the demand of an inner current
-        loop of bandwidth ``current_bandwidth_rad_s``; ``voltage_scale_v`` then
-        weighs amperes).
-    """
-    if input_kind not in ("voltage", "current"):
-        raise ValueError(f"input_kind: must be voltage or current, got {input_kind!r}")
-    # The design model is the paper's linear one (linear caliper, K_Cal): a
-    # nonlinear caliper's linearisation at operating_force_n carries an affine
-    # offset that would misplace the released brake (1.9 kN at zero demand).
-    model = reduced_model(p.replace(caliper_stiffness_law="linear"), mu_design, direction, operating_force_n)
-    if input_kind == "current":
-        model = _current_input_model(model, current_bandwidth_rad_s)
-    n = model.A.shape[0]
-    ad, bd, ed = model.discretize(sample_time_s)
-    c = model.C
-    # Output weighting z = (F_N, omega_M, i_M).
-    cz = np.vstack([c[0], np.eye(5)[3], np.eye(5)[4]])
-    w = np.diag([1.0 / force_error_scale_n**2, 1.0 / speed_scale_rad_s**2, 1.0 / current_scale_a**2])
-    q = cz.T @ w @ cz
-    r = np.array([[1.0 / voltage_scale_v**2]])
-    if integral:
-        # z[k+1] = z[k] + T (F_ref - F_N): augmented (regulation: F_ref = 0).
-        a_aug = np.zeros((n + 1, n + 1))
-        a_aug[:n, :n] = ad
-        a_aug[n, :n] = -sample_time_s * c[0]
-        a_aug[n, n] = 1.0
-        b_aug = np.vstack([bd, [[0.0]]])
-        q_aug = np.zeros((n + 1, n + 1))
-        q_aug[:n, :n] = q
-        q_aug[n, n] = 1.0 / integral_scale_n_s**2
-        pr = solve_discrete_are(a_aug, b_aug, q_aug, r)
-        k_aug = np.linalg.solve(r + b_aug.T @ pr @ b_aug, b_aug.T @ pr @ a_aug)[0]
-        k, k_int = k_aug[:n], float(k_aug[n])
-    else:
-        pr = solve_discrete_are(ad, bd, q, r)
-        k = np.linalg.solve(r + bd.T @ pr @ bd, bd.T @ pr @ ad)[0]
-        k_int = 0.0
-    # Steady-state Kalman filter (filter form).
-    lsb = p.force_sensor_range_n / (2**p.force_sensor_bits - 1)
-    count = 2 * math.pi / p.encoder_counts_per_rev
-    noise = [p.force_sensor_noise_std_n**2 + lsb**2 / 12, count**2 / 12, max(p.current_sensor_noise_std_a, 1e-3)**2]
-    rn = np.diag(noise[: c.shape[0]])
-    g = np.zeros((n, n - 2))
-    g[1, 0] = sample_time_s / p.wedge_mass_kg
-    g[3, 1] = sample_time_s / p.motor_inertia_kg_m2
-    sigmas = [wedge_disturbance_n**2, torque_disturbance_nm**2]
-    if n == 5:
-        g[4, 2] = sample_time_s / p.motor_inductance_h
-        sigmas.append(voltage_disturbance_v**2)
-    qn = g @ np.diag(sigmas) @ g.T
-    pk = solve_discrete_are(ad.T, c.T, qn, rn)
-    gain = pk @ c.T @ np.linalg.inv(c @ pk @ c.T + rn)
-    x0, x1, u0, u1 = _steady_state_affine(model)
-    return StateFeedbackDesign(direction, mu_design, sample_time_s, ad, bd[:, 0], ed, c, model.f, k, k_int, gain,
-                               x0, x1, u0, u1, integral, input_kind,
-                               current_bandwidth_rad_s if input_kind == "current" else 0.0)
-
-
-def _current_input_model(model: ReducedModel, bandwidth_rad_s: float) -> ReducedModel:
-    """The reduced model with the current demand as input.
-
-    The inner PI current loop (its zero cancels the winding pole, back-EMF fed
-    forward) closes to ``i_M' = w_c (i_ref - i_M)``: that replaces the
-    ``motor_current`` equation.
-    """
-    a = model.A.copy()
-    a[4] = 0.0
-    a[4, 4] = -bandwidth_rad_s
-    b = np.zeros((5, 1))
-    b[4, 0] = bandwidth_rad_s
-    e = model.e.copy()
-    e[4] = 0.0
-    return ReducedModel(a, b, model.C, model.D, e, model.f, model.mu, model.direction, model.operating_state)
-
-
-def closed_loop_matrices(p: BrakeParameters, design: StateFeedbackDesign, mu: float,
-                         operating_force_n: float = 10e3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Discrete closed loop of the reduced plant at ``mu`` with the controller.
-
-    State ``(x, x_hat, z)`` (5 + 5 + 1 with integral), input: the force
-    reference (trajectory), output: the clamp force. No limits, no noise. The
-    outer PI loop (if any) is not included here; the LQI integral is.
-    Returns ``(A_cl, B_cl, C_cl)`` of the deviation from the affine offsets.
-    """
-    plant = reduced_model(p, mu, design.direction, operating_force_n)
-    if design.input_kind == "current":
-        # The hybrid: the plant as its state feedback sees it, behind the current loop.
-        plant = _current_input_model(plant, design.current_bandwidth_rad_s)
-    ap, bp, _ = plant.discretize(design.sample_time_s)
-    bp = bp[:, 0]
-    c = design.C
-    n = 11 if design.integral else 10
-    a = np.zeros((n, n))
-    b = np.zeros(n)
-    # u = u_ss1 r - K (x_hat - x_ss1 r) - k_i z
-    ku = -design.K
-    kz = -design.k_integral
-    ur = design.u_ss1 + design.K @ design.x_ss1
-    # plant: x+ = Ap x + Bp u
-    a[:5, :5] = ap
-    a[:5, 5:10] = np.outer(bp, ku)
-    b[:5] = bp * ur
-    # estimator (filter form): x_pred+ = Ad x_hat + Bd u; x_hat+ = x_pred+ + L (C x+ - C x_pred+)
-    i_lc = np.eye(5) - design.L @ c
-    pred_x_hat = design.Ad + np.outer(design.Bd, ku)
-    a[5:10, 5:10] = i_lc @ pred_x_hat
-    a[5:10, :5] = design.L @ c @ ap
-    a[5:10, 5:10] += design.L @ c @ np.outer(bp, ku)
-    b[5:10] = i_lc @ design.Bd * ur + design.L @ c @ bp * ur
-    if design.integral:
-        a[:5, 10] = bp * kz
-        a[5:10, 10] = i_lc @ design.Bd * kz + design.L @ c @ bp * kz
-        # z+ = z + T (r - F_N), F_N measured = C0 x
-        a[10, :5] = -design.sample_time_s * c[0]
-        a[10, 10] = 1.0
-        b[10] = design.sample_time_s
-    c_out = np.zeros(n)
-    c_out[:5] = plant.C[0]
-    return a, b, c_out
-
-
-def closed_loop_static_gain(p: BrakeParameters, design: StateFeedbackDesign, mu_values,
-                            operating_force_n: float = 10e3) -> np.ndarray:
-    """Static gain clamp force / force reference of the closed loop against mu.
-
-    Observer included (it runs on the design model while the plant has ``mu``).
-    Returns ``(len(mu_values), 2)``: the gain and the spectral radius of the
-    closed loop (below 1: stable).
-    """
-    out = []
-    for mu in mu_values:
-        a, b, c = closed_loop_matrices(p, design, float(mu), operating_force_n)
-        rho = float(np.max(np.abs(np.linalg.eigvals(a))))
-        gain = float(c @ np.linalg.solve(np.eye(a.shape[0]) - a, b))
-        out.append((gain, rho))
-    return np.array(out)
-
-
 # --- compiled base sample ------------------------------------------------------------------
-#: Layout of the controller's ``config`` array (for :func:`state_feedback_step`).
-SF_CONFIG = ("base_period_s", "reference_time_constant_s", "sample_time_s", "decimation", "outer_pi", "pi_gain",
-             "pi_integral_per_s", "release_threshold_n", "current_limiting", "current_limit_a",
-             "motor_torque_constant_nm_per_a", "motor_resistance_ohm", "supply_voltage_v", "power_limit_w")
+class StateFeedbackConfig(NamedTuple):
+    """The state feedback's constants for :func:`state_feedback_step` (SI units in the names)."""
+
+    base_period_s: float
+    reference_time_constant_s: float
+    sample_time_s: float
+    decimation: int  # base samples per regulator sample
+    outer_pi: bool
+    pi_gain: float
+    pi_integral_per_s: float
+    release_threshold_n: float
+    current_command: bool  # the command is a current demand for a current loop (hybrid), else a voltage
+    current_limit_a: float
+    motor_torque_constant_nm_per_a: float
+    motor_resistance_ohm: float
+    supply_voltage_v: float
+    power_limit_w: float  # NaN: no power limit
+
+
+class DirectionDesign(NamedTuple):
+    """One braking direction's regulator and filter, folded for the kernel
+    (:meth:`StateFeedbackController._precompute`)."""
+
+    ad: np.ndarray  # (n, n) the discrete model
+    p_mat: np.ndarray  # (n, n) (I - L C) Ad
+    l_mat: np.ndarray  # (n, n) the Kalman gain, padded to n columns
+    bd: np.ndarray  # (n,)
+    bp: np.ndarray  # (n,) (I - L C) Bd
+    c_vec: np.ndarray  # (n,) (I - L C) ed - L f
+    k_vec: np.ndarray  # (n,) the regulator's gain
+    c0: np.ndarray  # (n,) the force row of C
+    ed: np.ndarray  # (n,) the model's constant term
+    ki: float  # the integral gain
+    a0: float  # command offset
+    a1: float  # command per newton of reference
+    f0: float  # the force output's constant term, N
+
+
+class StateFeedbackArrays(NamedTuple):
+    """Everything :func:`state_feedback_step` reads and updates in place."""
+
+    rows: np.ndarray  # (len(SF_ROWS), B)
+    x_hat: np.ndarray  # (B, n) the filter's state estimate
+    samples: np.ndarray  # (1,) int: base samples done
+    config: StateFeedbackConfig
+    trajectory: TrajectoryArrays
+    trajectory_n: np.ndarray
+    diagnosis_flag: np.ndarray
+    diagnosis_time_s: np.ndarray
+    forward: DirectionDesign
+    backward: DirectionDesign
+    current_loop: CurrentLoopArrays  # the hybrid's current loop (unused without one)
+    x_pred: np.ndarray  # (n,) scratch
+
+
+#: Names of the controller's constants, in order.
+SF_CONFIG = StateFeedbackConfig._fields
 #: Rows of the controller's float state array (shape (len, B)).
 SF_ROWS = ("direction_sign", "reference_n", "reference_rate_n_s", "force_integral_n_s", "pi_integral_n",
            "command", "regulated_reference_n")
 _SIGN, _REF, _REF_RATE, _Z, _PI, _U, _REGULATED = range(7)
+#: Column of the estimated motor speed in the filter's state (the paper's x = (x_W, v_W, theta_M, omega_M, i_M)).
+_MOTOR_SPEED = 3
 
 
 @numba.njit(cache=True, inline="always")
 def _limit_command(u, speed_rad_s, cfg):  # pragma: no cover
     """The limiter: model-based current (and power) limit on a voltage, or a current clip."""
-    limit_a = cfg[9]
-    if cfg[8] != 0.0:
+    limit_a = cfg.current_limit_a
+    if cfg.current_command:
         return min(max(u, -limit_a), limit_a)
-    k_m, r, supply, power = cfg[10], cfg[11], cfg[12], cfg[13]
+    k_m, r, supply, power = cfg.motor_torque_constant_nm_per_a, cfg.motor_resistance_ohm, cfg.supply_voltage_v, \
+        cfg.power_limit_w
     # The voltage that would hold the current at the limit at the estimated speed:
     # u = k_M omega +- R_M I_max.
     back_emf = k_m * speed_rad_s
@@ -303,7 +150,7 @@ def _limit_command(u, speed_rad_s, cfg):  # pragma: no cover
 def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a, wheel_direction, voltage_v,
                         current_demand_a):  # pragma: no cover
     """Base sample ``k`` at ``t_s`` of the PI state feedback for a batch (``arrays``:
-    :meth:`StateFeedbackController.inner_arrays`).
+    :class:`StateFeedbackArrays`).
 
     Every base sample: the wheel's direction, the trajectory generator, the comfort
     shaping and the diagnosis against the shaped reference. Every ``decimation``
@@ -313,20 +160,19 @@ def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a,
     integrators. With a current loop (hybrid) the command is a current demand and the
     PI current loop turns it into the voltage every base sample.
     """
-    rows, x_hat, counts, cfg, tg = arrays[0], arrays[1], arrays[2], arrays[3], arrays[4]
-    trajectory_log, flag_log, time_log = arrays[5], arrays[6], arrays[7]
-    mats, vecs, scalars = arrays[8], arrays[9], arrays[10]
-    dt, tau, ts = cfg[0], cfg[1], cfg[2]
-    regulate = counts[0] % counts[1] == 0
-    counts[0] += 1
+    rows, x_hat, cfg, tg = arrays.rows, arrays.x_hat, arrays.config, arrays.trajectory
+    trajectory_log, flag_log, time_log = arrays.trajectory_n, arrays.diagnosis_flag, arrays.diagnosis_time_s
+    dt, tau, ts = cfg.base_period_s, cfg.reference_time_constant_s, cfg.sample_time_s
+    regulate = arrays.samples[0] % cfg.decimation == 0
+    arrays.samples[0] += 1
     n = x_hat.shape[1]
-    x_pred = arrays[14]
+    x_pred = arrays.x_pred
     for b in range(rows.shape[1]):
         w = wheel_direction[b]
         if w != 0:
             rows[_SIGN, b] = np.sign(w)
         tg_update_member(tg, b, t_s, demand_n[b], rows[_SIGN, b], w == 0)
-        target = tg[0][b]
+        target = tg.trajectory_n[b]
         # Comfort shaping: a critically damped second-order reference model, the last
         # stage of the trajectory generator: the loop follows it, so it is what is
         # logged and diagnosed against.
@@ -340,17 +186,17 @@ def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a,
         r = rows[_REF, b]
         trajectory_log[b] = r
         tg_diagnose_member(tg, b, t_s, r, force_n[b])
-        flag_log[b] = tg[3][b]
-        time_log[b] = tg[4][b]
+        flag_log[b] = tg.diagnosis_flag[b]
+        time_log[b] = tg.diagnosis_time_s[b]
         if regulate:
             # Degraded mode once the diagnosis has found the force reading frozen (a stuck
             # sensor): the filter replaces the reading by its own prediction and the force
             # integrators are held. A tracking deviation alone keeps the sensor in the loop.
-            failed = tg[3][b] and tg[5][b] == 2
-            d = 0 if rows[_SIGN, b] >= 0 else 1
-            ad, p_mat, l_mat = mats[d, 0], mats[d, 1], mats[d, 2]
-            bd, bp, c_vec, k_vec, c0, ed = vecs[d, 0], vecs[d, 1], vecs[d, 2], vecs[d, 3], vecs[d, 4], vecs[d, 5]
-            ki, a0, a1, f0 = scalars[d, 0], scalars[d, 1], scalars[d, 2], scalars[d, 3]
+            failed = tg.diagnosis_flag[b] and tg.cause[b] == 2
+            g = arrays.forward if rows[_SIGN, b] >= 0 else arrays.backward
+            ad, p_mat, l_mat = g.ad, g.p_mat, g.l_mat
+            bd, bp, c_vec, k_vec, c0, ed = g.bd, g.bp, g.c_vec, g.k_vec, g.c0, g.ed
+            ki, a0, a1, f0 = g.ki, g.a0, g.a1, g.f0
             u_old = rows[_U, b]
             y0, y1, y2 = force_n[b], angle_rad[b], current_a[b]
             f_meas = y0
@@ -367,31 +213,32 @@ def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a,
                 acc_i = 0.0
                 for j in range(n):
                     acc_i += x_hat[b, j] * p_mat[i, j]
+                # The measurement (force, motor angle, motor current) through the Kalman gain's columns.
                 x_pred[i] = acc_i + u_old * bp[i] + c_vec[i] + (y0 * l_mat[i, 0] + y1 * l_mat[i, 1] + y2 * l_mat[i, 2])
             kx = 0.0
             for i in range(n):
                 x_hat[b, i] = x_pred[i]
                 kx += x_pred[i] * k_vec[i]
             error = 0.0 if failed else r - f_meas
-            outer_pi = cfg[4] != 0.0
-            f_ref = r + cfg[5] * error + rows[_PI, b] if outer_pi else r
+            outer_pi = cfg.outer_pi
+            f_ref = r + cfg.pi_gain * error + rows[_PI, b] if outer_pi else r
             u = a0 + a1 * f_ref - kx - ki * rows[_Z, b]
-            u_lim = _limit_command(u, x_hat[b, 3], cfg)
+            u_lim = _limit_command(u, x_hat[b, _MOTOR_SPEED], cfg)
             if outer_pi:
                 # Conditional integration: hold the integrators while the command is limited,
                 # and keep them at zero while released: the force sensor reads only positive
                 # forces, so an integral at zero demand would wind the wedge onto the other flank.
-                if r < cfg[7]:
+                if r < cfg.release_threshold_n:
                     rows[_Z, b] = 0.0
                     rows[_PI, b] = 0.0
                 elif abs(u_lim - u) < 1e-9:
                     rows[_Z, b] = rows[_Z, b] + ts * error
-                    rows[_PI, b] = rows[_PI, b] + ts * cfg[6] * error
+                    rows[_PI, b] = rows[_PI, b] + ts * cfg.pi_integral_per_s * error
             rows[_U, b] = u_lim
             rows[_REGULATED, b] = r
-    if cfg[8] != 0.0:
+    if cfg.current_command:
         # Hybrid: the command is the current demand of the PI current loop.
-        current_loop_update(arrays[11], arrays[12], arrays[13], rows[_U], current_a, x_hat[:, 3], voltage_v)
+        current_loop_update(arrays.current_loop, rows[_U], current_a, x_hat[:, _MOTOR_SPEED], voltage_v)
         for b in range(rows.shape[1]):
             current_demand_a[b] = rows[_U, b]
     else:
@@ -402,7 +249,7 @@ def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a,
 
 @numba.njit(cache=True)
 def state_feedback_closed_loop(k0, n, arrays, run):  # pragma: no cover
-    """:func:`ewb_mj.native_loop.run_steps` with the state feedback (compiled once, cached)."""
+    """:func:`ewb_mj.loop.compiled.run_steps` with the state feedback (compiled once, cached)."""
     return run_steps(k0, n, state_feedback_step, arrays, run)
 
 
@@ -428,6 +275,8 @@ class StateFeedbackController(BrakeController):
     """
 
     name = "state-feedback"
+    #: The regulator's command is a current demand (for a current loop after it) instead of a voltage.
+    _commands_current = False
 
     def __init__(self, params: BrakeParameters, base_period_s: float = 1e-4, *, sample_time_s: float | None = None,
                  outer_pi: bool = True, current_limit_a: float = 80.0, power_limit_w: float | None = None,
@@ -457,16 +306,16 @@ class StateFeedbackController(BrakeController):
         }
         # Both directions' folded matrices stacked for the kernel: index 0 forward, 1 backward.
         gs = (self._precompute(self.designs[1]), self._precompute(self.designs[-1]))
-        self._matrices = np.array([[g["Ad"], g["P"], np.pad(g["L"], ((0, 0), (0, g["P"].shape[1] - g["L"].shape[1])))]
-                                   for g in gs])
-        self._vectors = np.array([[g["Bd"], g["Bp"], g["c"], g["K"], g["C0"], g["ed"]] for g in gs])
-        self._scalars = np.array([[float(g["ki"]), float(g["a0"]), float(g["a1"]), float(g["f0"])] for g in gs])
+        self._directions = tuple(self._folded(g) for g in gs)
         p = params
-        self._config = np.array([
-            base_period_s, self.reference_time_constant_s, ts, float(self.decimation), float(outer_pi), self.pi_gain,
-            self.pi_integral_per_s, self.release_threshold_n, 0.0, self.current_limit_a,
-            p.motor_torque_constant_nm_per_a, p.motor_resistance_ohm, p.supply_voltage_v,
-            math.nan if power_limit_w is None else float(power_limit_w)])
+        self._config = StateFeedbackConfig(
+            base_period_s=float(base_period_s), reference_time_constant_s=self.reference_time_constant_s,
+            sample_time_s=float(ts), decimation=self.decimation, outer_pi=bool(outer_pi), pi_gain=self.pi_gain,
+            pi_integral_per_s=self.pi_integral_per_s, release_threshold_n=self.release_threshold_n,
+            current_command=self._commands_current, current_limit_a=self.current_limit_a,
+            motor_torque_constant_nm_per_a=float(p.motor_torque_constant_nm_per_a),
+            motor_resistance_ohm=float(p.motor_resistance_ohm), supply_voltage_v=float(p.supply_voltage_v),
+            power_limit_w=math.nan if power_limit_w is None else float(power_limit_w))
         self.trajectory = TrajectoryGenerator(params, mode=trajectory_mode, sample_time_s=base_period_s,
                                               current_limit_a=current_limit_a)
         if not outer_pi:
@@ -485,9 +334,10 @@ class StateFeedbackController(BrakeController):
         self._rows = np.zeros((len(SF_ROWS), b))
         self._rows[_SIGN] = 1.0
         self._x_hat = np.zeros((b, self.designs[1].Ad.shape[0]))
-        #: ``(base samples done, decimation)``.
-        self._counts = np.array([0, self.decimation], dtype=np.int64)
-        self._no_current_loop = (np.zeros(b), np.zeros(b, dtype=bool), np.zeros(4))
+        #: Base samples done since the reset.
+        self._samples = np.zeros(1, dtype=np.int64)
+        self._no_current_loop = CurrentLoopArrays(np.zeros(b), np.zeros(b, dtype=bool),
+                                                  CurrentLoopGains(0.0, 0.0, 0.0, 0.0))
         self._scratch = np.zeros(self._x_hat.shape[1])
 
     @property
@@ -503,20 +353,22 @@ class StateFeedbackController(BrakeController):
     @property
     def sample_index(self) -> int:
         """Base samples done since the reset."""
-        return int(self._counts[0])
+        return int(self._samples[0])
 
     @sample_index.setter
     def sample_index(self, value: int) -> None:
-        self._counts[0] = value
+        self._samples[0] = value
 
-    def inner_arrays(self) -> tuple:
-        """The arrays :func:`state_feedback_step` reads and updates in place."""
-        return (self._rows, self._x_hat, self._counts, self._config, self.trajectory.arrays, self.trajectory_n,
-                self.diagnosis_flag, self.diagnosis_time_s, self._matrices, self._vectors, self._scalars,
-                *self._current_loop_arrays(), self._scratch)
+    def inner_arrays(self) -> StateFeedbackArrays:
+        """The :class:`StateFeedbackArrays` :func:`state_feedback_step` reads and updates in place."""
+        return StateFeedbackArrays(
+            rows=self._rows, x_hat=self._x_hat, samples=self._samples, config=self._config,
+            trajectory=self.trajectory.arrays, trajectory_n=self.trajectory_n, diagnosis_flag=self.diagnosis_flag,
+            diagnosis_time_s=self.diagnosis_time_s, forward=self._directions[0], backward=self._directions[1],
+            current_loop=self._current_loop_arrays(), x_pred=self._scratch)
 
-    def _current_loop_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(integral, saturated, gains)`` of a current loop after the regulator (none here: unused)."""
+    def _current_loop_arrays(self) -> CurrentLoopArrays:
+        """The current loop after the regulator (none here: unused)."""
         return self._no_current_loop
 
     def linear_margin(self, params: BrakeParameters, mu: float, direction: str,
@@ -528,12 +380,21 @@ class StateFeedbackController(BrakeController):
         return rho, "spectral_radius", bool(rho < 1.0)
 
     def native_parts(self) -> NativeParts:
-        """The compiled base sample for :mod:`ewb_mj.native_loop`."""
+        """The compiled base sample for :mod:`ewb_mj.loop.compiled`."""
         return NativeParts(state_feedback_step, state_feedback_closed_loop, self.inner_arrays(), self.trajectory_n,
                            self.diagnosis_flag)
 
     def start(self, measurement: Measurement) -> None:
         """Nothing to initialise from the first measurement (the filter starts at rest)."""
+
+    @staticmethod
+    def _folded(g: dict) -> DirectionDesign:
+        """:meth:`_precompute`'s result as the kernel's :class:`DirectionDesign`."""
+        n = g["P"].shape[1]
+        return DirectionDesign(
+            ad=g["Ad"], p_mat=g["P"], l_mat=np.ascontiguousarray(np.pad(g["L"], ((0, 0), (0, n - g["L"].shape[1])))),
+            bd=g["Bd"], bp=g["Bp"], c_vec=g["c"], k_vec=g["K"], c0=g["C0"], ed=g["ed"], ki=float(g["ki"]),
+            a0=float(g["a0"]), a1=float(g["a1"]), f0=float(g["f0"]))
 
     @staticmethod
     def _precompute(d: StateFeedbackDesign) -> dict:

@@ -9,7 +9,7 @@ Limits from the actuator's capability
 The rate limit comes from the motor's speed: the no-load speed ``U_bat / k_M``
 less the resistive drop of a design acceleration current, times a mode
 fraction, divided by the motor travel per newton ``d theta / d F_N`` of the
-static model (:func:`ewb_mj.reduced.static_operating_point`). The travel per
+static model (:func:`ewb_mj.model.reduced.static_operating_point`). The travel per
 newton depends on the force (the nonlinear caliper is soft at low force), on
 the direction (the backward rod) and, a little, on mu (the axial deflection);
 the TG takes the largest travel per newton over mu in [0, 1] at each force, so
@@ -38,7 +38,7 @@ Two checks, each latching ``diagnosis_flag`` with the time it first rose:
 At standstill (the wheel-speed sensor reads 0) the pads' static friction opposes
 the wedge's travel instead of pulling it in, by a mu_s the controller does not
 know: the motor may stall well below the demand (16.8 kN forward at mu_s = 0.4,
-:func:`ewb_mj.reduced.standstill_approach_limit_force_n`), which is the
+:func:`ewb_mj.model.reduced.standstill_approach_limit_force_n`), which is the
 actuator's limit, not a fault. The tracking check then compares the force only
 up to what the motor brings up at mu_s = 1, the top of the design range (9.4 kN
 forward, 7.1 kN backward, nominal parameters).
@@ -51,15 +51,17 @@ blanked for ``reversal_blanking_s``.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from ewb_mj.native import interp_scalar
-from ewb_mj.params import BrakeParameters
-from ewb_mj.reduced import max_holdable_force_n, standstill_approach_limit_force_n, static_operating_point
+from ewb_mj.model.interpolation import interp_scalar
+from ewb_mj.model.params import BrakeParameters
+from ewb_mj.model.reduced import max_holdable_force_n, standstill_approach_limit_force_n, static_operating_point
 
-__all__ = ["TrajectoryGenerator", "TG_MODES", "motor_travel_table", "DIAGNOSIS_CAUSES", "tg_update", "tg_diagnose"]
+__all__ = ["TrajectoryGenerator", "TrajectoryArrays", "TrajectoryConfig", "TG_MODES", "motor_travel_table",
+           "DIAGNOSIS_CAUSES", "tg_update", "tg_diagnose"]
 
 #: Mode -> (fraction of the usable motor speed, fraction of the motor's peak acceleration).
 TG_MODES: dict[str, tuple[float, float]] = {
@@ -82,11 +84,49 @@ def motor_travel_table(p: BrakeParameters, direction: str, forces_n: np.ndarray,
 
 #: Codes of :attr:`TrajectoryGenerator.diagnosis_cause`.
 DIAGNOSIS_CAUSES = ("", "tracking", "frozen")
-#: Layout of the generator's ``config`` array (for the kernels).
-TG_CONFIG = ("sample_time_s", "speed_fraction", "acceleration_fraction", "usable_motor_speed_rad_s",
-             "peak_motor_acceleration_rad_s2", "force_cap_n", "reversal_blanking_s", "diagnosis_threshold_n",
-             "diagnosis_relative", "diagnosis_persistence_s", "frozen_samples", "force_lsb_n",
-             "force_sensor_range_n", "standstill_check_forward_n", "standstill_check_backward_n")
+class TrajectoryConfig(NamedTuple):
+    """The generator's constants for the kernels (SI units in the names)."""
+
+    sample_time_s: float
+    speed_fraction: float  # of the usable motor speed (the mode's)
+    acceleration_fraction: float  # of the peak motor acceleration (the mode's)
+    usable_motor_speed_rad_s: float
+    peak_motor_acceleration_rad_s2: float
+    force_cap_n: float
+    reversal_blanking_s: float
+    diagnosis_threshold_n: float
+    diagnosis_relative: float
+    diagnosis_persistence_s: float
+    frozen_samples: float  # identical readings that count as a stuck sensor; 0: no check
+    force_lsb_n: float
+    force_sensor_range_n: float
+    standstill_check_forward_n: float
+    standstill_check_backward_n: float
+
+
+class TrajectoryArrays(NamedTuple):
+    """The generator's state (arrays of shape (B,), updated in place), constants and tables."""
+
+    trajectory_n: np.ndarray
+    rate_n_s: np.ndarray
+    acceleration_n_s2: np.ndarray
+    diagnosis_flag: np.ndarray  # bool
+    diagnosis_time_s: np.ndarray
+    cause: np.ndarray  # int: index into DIAGNOSIS_CAUSES
+    exceeded_s: np.ndarray  # how long the tracking tolerance has been exceeded
+    frozen_count: np.ndarray  # int: identical readings in a row
+    last_reading_n: np.ndarray
+    sign: np.ndarray  # the direction the trajectory is for
+    blank_until_s: np.ndarray  # tracking check blanked until then (after a reversal)
+    config: TrajectoryConfig
+    grid_n: np.ndarray  # force grid of the travel tables, N
+    travel_forward_rad_per_n: np.ndarray
+    travel_backward_rad_per_n: np.ndarray
+    standstill: np.ndarray  # 1.0 while the wheel-speed sensor reads 0
+
+
+#: Names of the generator's constants, in order.
+TG_CONFIG = TrajectoryConfig._fields
 
 
 @numba.njit(cache=True, inline="always")
@@ -94,24 +134,24 @@ def tg_update_member(tg, b, t_s, demand_n, direction_sign, standstill=False):  #
     """Advance member ``b``'s trajectory by one sample toward the demand (``standstill``: the
     wheel-speed sensor reads 0, which the diagnosis takes into account).
 
-    ``tg``: :attr:`TrajectoryGenerator.arrays` (updated in place)."""
-    traj, rate, accel, cfg, grid = tg[0], tg[1], tg[2], tg[11], tg[12]
-    tg[15][b] = 1.0 if standstill else 0.0
-    sign_now, exceeded_s, blank_until_s = tg[9], tg[6], tg[10]
-    dt = cfg[0]
+    ``tg``: :class:`TrajectoryArrays` (updated in place)."""
+    traj, rate, accel, cfg = tg.trajectory_n, tg.rate_n_s, tg.acceleration_n_s2, tg.config
+    tg.standstill[b] = 1.0 if standstill else 0.0
+    sign_now, exceeded_s, blank_until_s = tg.sign, tg.exceeded_s, tg.blank_until_s
+    dt = cfg.sample_time_s
     sign = -1.0 if direction_sign < 0 else 1.0
     if sign != sign_now[b]:
         # The wedge passes through the released position: start again from zero.
         traj[b] = 0.0
         rate[b] = 0.0
-        blank_until_s[b] = t_s + cfg[6]
+        blank_until_s[b] = t_s + cfg.reversal_blanking_s
         exceeded_s[b] = 0.0
         sign_now[b] = sign
-    target = min(max(demand_n, 0.0), cfg[5])
+    target = min(max(demand_n, 0.0), cfg.force_cap_n)
     y, v = traj[b], rate[b]
-    travel = interp_scalar(y, grid, tg[13] if sign >= 0 else tg[14])
-    v_max = cfg[1] * cfg[3] / travel
-    a_max = cfg[2] * cfg[4] / travel
+    travel = interp_scalar(y, tg.grid_n, tg.travel_forward_rad_per_n if sign >= 0 else tg.travel_backward_rad_per_n)
+    v_max = cfg.speed_fraction * cfg.usable_motor_speed_rad_s / travel
+    a_max = cfg.acceleration_fraction * cfg.peak_motor_acceleration_rad_s2 / travel
     error = target - y
     # Speed that still allows stopping at the target with the acceleration limit.
     v_des = np.sign(error) * min(min(v_max, math.sqrt(2.0 * a_max * abs(error))), abs(error) / dt)
@@ -130,24 +170,27 @@ def tg_update_member(tg, b, t_s, demand_n, direction_sign, standstill=False):  #
 @numba.njit(cache=True, inline="always")
 def tg_diagnose_member(tg, b, t_s, reference_n, measured_n):  # pragma: no cover
     """Member ``b``'s diagnosis: tracking and frozen-signal checks, latched with time and cause."""
-    flag, time_s, cause, exceeded_s, frozen_count, last, cfg = tg[3], tg[4], tg[5], tg[6], tg[7], tg[8], tg[11]
-    dt = cfg[0]
-    tolerance = cfg[7] + cfg[8] * reference_n
+    flag, time_s, cause, exceeded_s, frozen_count, last = (tg.diagnosis_flag, tg.diagnosis_time_s, tg.cause,
+                                                           tg.exceeded_s, tg.frozen_count, tg.last_reading_n)
+    cfg = tg.config
+    dt = cfg.sample_time_s
+    tolerance = cfg.diagnosis_threshold_n + cfg.diagnosis_relative * reference_n
     deviation = abs(reference_n - measured_n)
-    if tg[15][b] != 0.0 and measured_n < reference_n:
+    if tg.standstill[b] != 0.0 and measured_n < reference_n:
         # At standstill the pads' static friction opposes the apply by an unknown mu_s:
         # a force short of the trajectory is a fault only below what the motor brings up
         # at the largest design mu_s.
-        deviation = max(min(reference_n, cfg[13] if tg[9][b] >= 0 else cfg[14]) - measured_n, 0.0)
-    exceeded = t_s >= tg[10][b] and deviation > tolerance
+        check = cfg.standstill_check_forward_n if tg.sign[b] >= 0 else cfg.standstill_check_backward_n
+        deviation = max(min(reference_n, check) - measured_n, 0.0)
+    exceeded = t_s >= tg.blank_until_s[b] and deviation > tolerance
     exceeded_s[b] = exceeded_s[b] + dt if exceeded else 0.0
-    tracking = exceeded_s[b] >= cfg[9] - 0.5 * dt
+    tracking = exceeded_s[b] >= cfg.diagnosis_persistence_s - 0.5 * dt
     frozen = False
-    if cfg[10] > 0:
-        lsb, full = cfg[11], cfg[12]
+    if cfg.frozen_samples > 0:
+        lsb, full = cfg.force_lsb_n, cfg.force_sensor_range_n
         inside = measured_n > 2.0 * lsb and measured_n < full - 2.0 * lsb
         frozen_count[b] = frozen_count[b] + 1 if inside and measured_n == last[b] else 0
-        frozen = frozen_count[b] >= cfg[10]
+        frozen = frozen_count[b] >= cfg.frozen_samples
     last[b] = measured_n
     if (tracking or frozen) and not flag[b]:
         cause[b] = 1 if tracking else 2
@@ -249,14 +292,18 @@ class TrajectoryGenerator:
         self.mode = mode
         self._speed_fraction, self._accel_fraction = TG_MODES[mode]
         p = self.params
-        values = (self.sample_time_s, self._speed_fraction, self._accel_fraction, self.usable_motor_speed_rad_s,
-                  self.peak_motor_acceleration_rad_s2, self.force_cap_n, self.reversal_blanking_s,
-                  self.diagnosis_threshold_n, self.diagnosis_relative, self.diagnosis_persistence_s,
-                  float(self.frozen_samples), p.force_sensor_range_n / (2**p.force_sensor_bits - 1),
-                  p.force_sensor_range_n, self.standstill_check_n[0], self.standstill_check_n[1])
-        if not hasattr(self, "_config"):
-            self._config = np.zeros(len(TG_CONFIG))
-        self._config[:] = values  # in place: compiled loops hold this array
+        forward_check_n, backward_check_n = self.standstill_check_n
+        #: The kernels' constants (a run's compiled loop takes them when it starts).
+        self.config = TrajectoryConfig(
+            sample_time_s=self.sample_time_s, speed_fraction=self._speed_fraction,
+            acceleration_fraction=self._accel_fraction, usable_motor_speed_rad_s=self.usable_motor_speed_rad_s,
+            peak_motor_acceleration_rad_s2=self.peak_motor_acceleration_rad_s2, force_cap_n=self.force_cap_n,
+            reversal_blanking_s=self.reversal_blanking_s, diagnosis_threshold_n=self.diagnosis_threshold_n,
+            diagnosis_relative=self.diagnosis_relative, diagnosis_persistence_s=self.diagnosis_persistence_s,
+            frozen_samples=float(self.frozen_samples),
+            force_lsb_n=p.force_sensor_range_n / (2**p.force_sensor_bits - 1),
+            force_sensor_range_n=p.force_sensor_range_n, standstill_check_forward_n=forward_check_n,
+            standstill_check_backward_n=backward_check_n)
 
     def _travel(self, force_n: np.ndarray, sign: np.ndarray) -> np.ndarray:
         force_n = np.asarray(force_n, dtype=float)
@@ -304,12 +351,16 @@ class TrajectoryGenerator:
         return [DIAGNOSIS_CAUSES[c] for c in self._cause]
 
     @property
-    def arrays(self) -> tuple:
+    def arrays(self) -> TrajectoryArrays:
         """The state and tables the kernels (:func:`tg_update`, :func:`tg_diagnose`) read and update in place."""
-        return (self.trajectory_n, self.trajectory_rate_n_s, self.trajectory_acceleration_n_s2, self.diagnosis_flag,
-                self.diagnosis_time_s, self._cause, self._exceeded_s, self._frozen_count, self._last_reading,
-                self._sign, self._blank_until_s, self._config, self._grid_n, self._travel_per_n[1.0],
-                self._travel_per_n[-1.0], self._standstill)
+        return TrajectoryArrays(
+            trajectory_n=self.trajectory_n, rate_n_s=self.trajectory_rate_n_s,
+            acceleration_n_s2=self.trajectory_acceleration_n_s2, diagnosis_flag=self.diagnosis_flag,
+            diagnosis_time_s=self.diagnosis_time_s, cause=self._cause, exceeded_s=self._exceeded_s,
+            frozen_count=self._frozen_count, last_reading_n=self._last_reading, sign=self._sign,
+            blank_until_s=self._blank_until_s, config=self.config, grid_n=self._grid_n,
+            travel_forward_rad_per_n=self._travel_per_n[1.0], travel_backward_rad_per_n=self._travel_per_n[-1.0],
+            standstill=self._standstill)
 
     # --- per sample -----------------------------------------------------------------------
     def update(self, t_s: float, demand_n: np.ndarray, direction_sign: np.ndarray,

@@ -3,7 +3,7 @@
 Every row comes from actually running it: the bad inputs through ``ewb-mj
 simulate`` in this process (exit code and the stderr line), the faults on the
 multibody plant with the cascaded and the state-feedback controllers
-(:func:`ewb_mj.faults.assess_faults`). Run from the repository root::
+(:func:`ewb_mj.loop.faults.assess_faults`). Run from the repository root::
 
     PYTHONPATH=. .venv/bin/python docs/faults_table.py
 """
@@ -17,14 +17,14 @@ import sys
 import tempfile
 from pathlib import Path
 
-from controllers import make_controller
-from ewb_mj.cli import main
-from ewb_mj.commands.common import write_atomic
-from ewb_mj.faults import assess_faults
-from ewb_mj.mujoco_plant import quiet_warnings
-from ewb_mj.params import nominal_parameters
-from ewb_mj.runner import batch_member, make_plant, run_closed_loop
-from ewb_mj.scenarios import FAULT_SCENARIO_NAMES, build_scenario
+from ewb_mj.cli.common import write_atomic
+from ewb_mj.cli.main import main
+from ewb_mj.controllers import make_controller
+from ewb_mj.loop.faults import assess_faults
+from ewb_mj.loop.runner import batch_member, make_plant, run_closed_loop
+from ewb_mj.loop.scenarios import FAULT_SCENARIO_NAMES, build_scenario
+from ewb_mj.model.params import nominal_parameters
+from ewb_mj.plants.multibody import quiet_warnings
 
 #: (what, file name, file text or None, extra simulate options)
 BAD_INPUTS = [

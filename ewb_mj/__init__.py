@@ -1,6 +1,6 @@
 """ewb-mj: simulation workbench for the single-motor electronic wedge brake.
 
-The compiled kernels (numba, :mod:`ewb_mj.native`, :mod:`ewb_mj.native_loop` and the
+The compiled kernels (numba, :mod:`ewb_mj.plants.kernels`, :mod:`ewb_mj.loop.compiled` and the
 controllers') are cached on disk. numba invalidates a cached function only when its
 own file changes, not when a function it calls from another file does, so the cache
 lives in a folder named after a hash of all the files with kernels and of the
@@ -16,7 +16,9 @@ import sys
 from pathlib import Path
 
 #: The source files whose numba kernels call one another.
-_KERNEL_SOURCES = ("ewb_mj/native.py", "ewb_mj/native_loop.py", "ewb_mj/hold.py", "controllers/cascaded.py",
+_KERNEL_SOURCES = ("ewb_mj/model/params.py", "ewb_mj/model/interpolation.py", "ewb_mj/plants/kernels.py",
+                   "ewb_mj/plants/sensors.py", "ewb_mj/loop/compiled.py", "controllers/closed_loop.py",
+                   "controllers/hold.py", "controllers/inner_loops.py", "controllers/cascaded.py",
                    "controllers/trajectory.py", "controllers/state_feedback.py", "controllers/hybrid.py",
                    "controllers/open_loop.py")
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ewb_mj.cli import main
+from ewb_mj.cli.main import main
 
 
 def run_main(argv: list[str], capsys) -> tuple[int, str]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from ewb_mj.params import BrakeParameters, nominal_parameters
+from ewb_mj.model.params import BrakeParameters, nominal_parameters
 
 
 @pytest.fixture(scope="session")

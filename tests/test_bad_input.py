@@ -25,9 +25,9 @@ from cli_helpers import run_main
 from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 
-from ewb_mj.commands.common import write_atomic
-from ewb_mj.metrics import read_timeseries_csv
-from ewb_mj.params import nominal_parameters
+from ewb_mj.files import write_atomic
+from ewb_mj.model.params import nominal_parameters
+from ewb_mj.studies.metrics import read_timeseries_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 #: No shrinking: a failure is reported as drawn (shrinking a simulation takes minutes).
@@ -345,7 +345,7 @@ def test_write_atomic_leaves_no_temporary_file_when_interrupted(tmp_path, monkey
 def test_signal_during_simulate_leaves_no_partial_file(tmp_path, signum, code):
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj.cli", "simulate", "--scenario", "step", "--plant", "reduced",
+    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj", "simulate", "--scenario", "step", "--plant", "reduced",
                              "--duration", "30", "--out", str(out), "--no-progress"], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

@@ -8,11 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from controllers import make_controller
-from ewb_mj.batch_plant import BatchMujocoPlant
-from ewb_mj.mujoco_plant import MujocoPlant
-from ewb_mj.runner import run_closed_loop
-from ewb_mj.scenarios import build_scenario
+from ewb_mj.controllers import make_controller
+from ewb_mj.loop.runner import run_closed_loop
+from ewb_mj.loop.scenarios import build_scenario
+from ewb_mj.plants.batched import BatchMujocoPlant
+from ewb_mj.plants.multibody import MujocoPlant
 
 MUS = (0.2, 0.5, 0.9)
 COMPARED = ("clamp_force_n", "wedge_position_m", "motor_angle_rad", "motor_speed_rad_s", "motor_current_a",
@@ -102,7 +102,7 @@ def test_freeze_flags_a_diverged_member(params, tmp_path, monkeypatch):
 
 
 def test_raise_on_a_diverged_member(params, tmp_path, monkeypatch):
-    from ewb_mj.mujoco_plant import SimulationDiverged
+    from ewb_mj.plants.multibody import SimulationDiverged
 
     monkeypatch.chdir(tmp_path)
     plant = BatchMujocoPlant(params, 2)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 import math
 
-from ewb_mj.bench import format_table
-from ewb_mj.cli import main
+from ewb_mj.cli.main import main
+from ewb_mj.studies.bench import format_table
 
 
 def _positive(value) -> bool:

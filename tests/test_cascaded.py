@@ -1,6 +1,6 @@
 """The cascaded controller in closed loop (issue 3), measured from written time series.
 
-Every run goes through the CSV the CLI writes (:func:`ewb_mj.metrics.timeseries_csv`)
+Every run goes through the CSV the CLI writes (:func:`ewb_mj.studies.metrics.timeseries_csv`)
 and is read back before its metrics are computed, so the checks see what a user
 sees. The multibody plant unless a test says otherwise.
 """
@@ -12,11 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from controllers import make_controller
-from controllers.cascaded import CascadedOptions, closed_loop_poles
-from ewb_mj.metrics import read_timeseries_csv, summarize, timeseries_csv
-from ewb_mj.runner import COLUMNS, batch_member, make_plant, run_closed_loop
-from ewb_mj.scenarios import build_scenario
+from ewb_mj.controllers import make_controller
+from ewb_mj.controllers.cascaded import CascadedOptions, closed_loop_poles
+from ewb_mj.loop.runner import COLUMNS, batch_member, make_plant, run_closed_loop
+from ewb_mj.loop.scenarios import build_scenario
+from ewb_mj.studies.metrics import read_timeseries_csv, summarize, timeseries_csv
 
 
 def _run(params, tmp_path, name, plant="mujoco", options=None, **scenario_kw):
@@ -146,7 +146,7 @@ def test_reversal_fade_stop_end_stable_without_diagnosis(params, out_dir, name):
     assert not s["diagnosis_raised"]
     final_demand = s["final_demand_n"]
     if name == "stop":
-        # At standstill the hold switches the motor off (ewb_mj.hold): the spindle relaxes
+        # At standstill the hold switches the motor off (ewb_mj.controllers.hold): the spindle relaxes
         # and the wedge settles back on the pads' shear compliance, by 2.6 % at 25 kN.
         assert np.all(series["standstill_hold"][-1000:] == 1.0)
         assert s["final_force_n"] == pytest.approx(final_demand, rel=0.04)

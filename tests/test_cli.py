@@ -10,7 +10,7 @@ import pytest
 
 
 def ewb(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "ewb_mj.cli", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "ewb_mj", *args], capture_output=True, text=True, timeout=300)
 
 
 @pytest.mark.parametrize(
@@ -83,7 +83,7 @@ def test_a_closed_pipe_ends_quietly():
     import subprocess
     import sys
 
-    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj.cli", "params", "--json"], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj", "params", "--json"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     proc.stdout.close()
     _, err = proc.communicate(timeout=60)
@@ -92,9 +92,9 @@ def test_a_closed_pipe_ends_quietly():
 
 
 def test_design_labels_each_gain_with_its_design_and_units(capsys):
-    from controllers.state_feedback import design_state_feedback
-    from ewb_mj.cli import main
-    from ewb_mj.params import nominal_parameters
+    from ewb_mj.cli.main import main
+    from ewb_mj.controllers.state_feedback import design_state_feedback
+    from ewb_mj.model.params import nominal_parameters
 
     assert main(["design"]) == 0
     text = capsys.readouterr().out
@@ -112,7 +112,7 @@ def test_params_command_imports_no_physics():
     import subprocess
     import sys
 
-    code = ("import sys; from ewb_mj.cli import main; main(['params', '--json']); "
+    code = ("import sys; from ewb_mj.cli.main import main; main(['params', '--json']); "
             "heavy = [m for m in ('mujoco', 'numba', 'scipy') if m in sys.modules]; "
             "sys.stderr.write(','.join(heavy))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
@@ -122,9 +122,9 @@ def test_params_command_imports_no_physics():
 def test_simulate_help_lists_every_scenario_and_controller(capsys):
     import pytest
 
-    from controllers import CONTROLLER_DESCRIPTIONS, CONTROLLER_NAMES
-    from ewb_mj.cli import main
-    from ewb_mj.scenarios import SCENARIO_DESCRIPTIONS, SCENARIO_NAMES
+    from ewb_mj.cli.main import main
+    from ewb_mj.controllers import CONTROLLER_DESCRIPTIONS, CONTROLLER_NAMES
+    from ewb_mj.loop.scenarios import SCENARIO_DESCRIPTIONS, SCENARIO_NAMES
 
     assert set(SCENARIO_DESCRIPTIONS) == set(SCENARIO_NAMES)
     assert set(CONTROLLER_DESCRIPTIONS) == set(CONTROLLER_NAMES)

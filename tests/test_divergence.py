@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ewb_mj.cli import main
-from ewb_mj.metrics import read_timeseries_csv
-from ewb_mj.mujoco_plant import MujocoPlant, SimulationDiverged, quiet_warnings
+from ewb_mj.cli.main import main
+from ewb_mj.plants.multibody import MujocoPlant, SimulationDiverged, quiet_warnings
+from ewb_mj.studies.metrics import read_timeseries_csv
 
 
 def _main(argv: list[str], capsys) -> tuple[int, str]:
@@ -71,8 +71,8 @@ def test_checks_leave_a_healthy_run_alone(tmp_path: Path, capsys):
 def test_a_demand_beyond_the_envelope_is_named_as_the_cause(tmp_path: Path, capsys):
     # 40 kN at mu = 1: beyond what the 12 V motor holds there (20.2 kN, the closed-form
     # envelope), so the wedge runs away; the message says so, not "check the stiffness fields".
-    from ewb_mj.params import nominal_parameters
-    from ewb_mj.reduced import max_holdable_force_n
+    from ewb_mj.model.params import nominal_parameters
+    from ewb_mj.model.reduced import max_holdable_force_n
 
     limit = max_holdable_force_n(nominal_parameters(), 1.0, "forward")
     rc, err = _main(["simulate", "--scenario", "step", "--demand", "40000", "--mu", "1", "--duration", "0.4",

@@ -9,11 +9,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from ewb_mj.linearise import linearise_multibody
-from ewb_mj.mujoco_plant import compile_model
-from ewb_mj.reduced import reduced_model
-from ewb_mj.reduced_plant import ReducedPlant, region_screw_efficiency
-from ewb_mj.statics import settle_plant
+from ewb_mj.model.reduced import reduced_model
+from ewb_mj.plants.multibody import compile_model
+from ewb_mj.plants.reduced import ReducedPlant, region_screw_efficiency
+from ewb_mj.studies.linearise import linearise_multibody
+from ewb_mj.studies.statics import settle_plant
 
 
 def _open_loop_deviation(plant, u_hold, seconds):

@@ -10,11 +10,11 @@ import json
 
 import pytest
 
-from controllers import make_controller
-from ewb_mj.cli import main
-from ewb_mj.faults import assess_faults
-from ewb_mj.runner import batch_member, make_plant, run_closed_loop
-from ewb_mj.scenarios import build_scenario
+from ewb_mj.cli.main import main
+from ewb_mj.controllers import make_controller
+from ewb_mj.loop.faults import assess_faults
+from ewb_mj.loop.runner import batch_member, make_plant, run_closed_loop
+from ewb_mj.loop.scenarios import build_scenario
 
 CONTROLLERS = ("cascaded", "state-feedback")
 #: Scenario -> simulated time of the test, s (shortened: the fault strikes at 0.25 s, 0.3 s for sensor-stuck).

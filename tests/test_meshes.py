@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from ewb_mj.builder import MESH_NAMES, REPO_ROOT, caliper_mjcf
-from ewb_mj.meshes import part_meshes, stl_bytes, write_meshes
-from ewb_mj.params import nominal_parameters
+from ewb_mj.model.meshes import part_meshes, stl_bytes, write_meshes
+from ewb_mj.model.mjcf import MESH_NAMES, REPO_ROOT, caliper_mjcf
+from ewb_mj.model.params import nominal_parameters
 
 NOMINAL = nominal_parameters()
 TOL_M = 1e-6  # float32 STL vertices at 0.2 m are exact to about 1e-8 m

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from ewb_mj.builder import REPO_ROOT, caliper_mjcf, scene_mjcf
+from ewb_mj.model.mjcf import REPO_ROOT, caliper_mjcf, scene_mjcf
 
 
 def test_committed_model_equals_builder_output(params):

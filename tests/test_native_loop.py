@@ -1,6 +1,6 @@
 """The compiled closed loop (issue 6) changes nothing but the speed.
 
-Oracle: the Python loop of :func:`ewb_mj.runner.run_closed_loop` (``native=False``),
+Oracle: the Python loop of :func:`ewb_mj.loop.runner.run_closed_loop` (``native=False``),
 which steps the plant and the controller one control period at a time through
 their public interfaces. The compiled loop must give the same series to the last
 bit, stop a diverging run at the same step with the same message, and leave the
@@ -12,11 +12,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers import make_controller
-from ewb_mj.mujoco_plant import MujocoPlant, SimulationDiverged
-from ewb_mj.native_loop import native_eligible
-from ewb_mj.runner import COLUMNS, make_plant, run_closed_loop
-from ewb_mj.scenarios import build_scenario
+from ewb_mj.controllers import make_controller
+from ewb_mj.loop.compiled import native_eligible
+from ewb_mj.loop.runner import COLUMNS, make_plant, run_closed_loop
+from ewb_mj.loop.scenarios import build_scenario
+from ewb_mj.plants.multibody import MujocoPlant, SimulationDiverged
 
 
 def _run(params, scenario, controller: str, native: bool, **kwargs):
@@ -94,7 +94,7 @@ def test_runs_it_cannot_take_go_to_the_python_loop(params):
 
 
 def test_interp_scalar_is_numpy_interp():
-    from ewb_mj.native import interp_scalar
+    from ewb_mj.model.interpolation import interp_scalar
 
     rng = np.random.default_rng(7)
     for xp in (np.linspace(0.0, 9e4, 91), np.sort(rng.uniform(0.0, 10.0, 40))):
@@ -104,7 +104,7 @@ def test_interp_scalar_is_numpy_interp():
 
 
 def test_block_noise_is_the_sequential_stream(params):
-    from ewb_mj.plant import SensorModel
+    from ewb_mj.plants.interface import SensorModel
 
     block = SensorModel(params, 3, seed=11).draw_noise(50)
     one = SensorModel(params, 3, seed=11)

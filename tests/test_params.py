@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from ewb_mj.builder import caliper_mjcf
-from ewb_mj.params import nominal_parameters
-from ewb_mj.reduced import reduced_model
+from ewb_mj.model.mjcf import caliper_mjcf
+from ewb_mj.model.params import nominal_parameters
+from ewb_mj.model.reduced import reduced_model
 
 
 @pytest.mark.parametrize(

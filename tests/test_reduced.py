@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ewb_mj.reduced import max_holdable_force_n, open_loop_poles, reduced_model, static_operating_point
+from ewb_mj.model.reduced import max_holdable_force_n, open_loop_poles, reduced_model, static_operating_point
 
 
 def test_paper_wedge_equation_forward(params):

@@ -17,12 +17,12 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from ewb_mj.cli import main
-from ewb_mj.meshes import part_meshes
-from ewb_mj.mujoco_plant import MujocoPlant
-from ewb_mj.params import nominal_parameters
-from ewb_mj.statics import RigServo
-from viz.recorder import RerunRecorder
+from ewb_mj.cli.main import main
+from ewb_mj.model.meshes import part_meshes
+from ewb_mj.model.params import nominal_parameters
+from ewb_mj.plants.multibody import MujocoPlant
+from ewb_mj.studies.statics import RigServo
+from ewb_mj.viz.recorder import RerunRecorder
 
 P = nominal_parameters()
 EXAGGERATION = 10.0

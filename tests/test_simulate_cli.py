@@ -11,16 +11,16 @@ from pathlib import Path
 import pytest
 from cli_helpers import run_main
 
-from ewb_mj.cli import main
-from ewb_mj.metrics import read_timeseries_csv
-from ewb_mj.runner import COLUMNS
+from ewb_mj.cli.main import main
+from ewb_mj.loop.runner import COLUMNS
+from ewb_mj.studies.metrics import read_timeseries_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "ewb_mj.cli", *args], capture_output=True, text=True, env=env,
+    return subprocess.run([sys.executable, "-m", "ewb_mj", *args], capture_output=True, text=True, env=env,
                           cwd=ROOT, timeout=120)
 
 
@@ -86,7 +86,7 @@ def test_unwritable_out_dir_is_one_line_exit_2_in_a_real_process(tmp_path):
 
 
 def test_failed_run_leaves_no_half_written_file(tmp_path, monkeypatch):
-    from ewb_mj import runner
+    from ewb_mj.loop import runner
 
     def boom(*args, **kwargs):
         raise RuntimeError("simulation diverged")

@@ -15,10 +15,10 @@ import math
 import numpy as np
 import pytest
 
-from controllers import make_controller
-from ewb_mj.reduced import approach_limit_force_n, self_locking_band_nm, standstill_approach_limit_force_n
-from ewb_mj.runner import make_plant, run_closed_loop
-from ewb_mj.scenarios import T_POWER_CUT_S, build_scenario
+from ewb_mj.controllers import make_controller
+from ewb_mj.loop.runner import make_plant, run_closed_loop
+from ewb_mj.loop.scenarios import T_POWER_CUT_S, build_scenario
+from ewb_mj.model.reduced import approach_limit_force_n, self_locking_band_nm, standstill_approach_limit_force_n
 
 
 def _run(params, name, controller="state-feedback", *, mu=0.4, load_torque_nm=None, duration_s=None,
@@ -180,7 +180,7 @@ def test_no_stick_slip_cycle_after_a_breakaway(params):
 def test_batched_plant_parks_as_the_single_plant(params):
     # The stick states, the load torque and the hold run per member in the batched plant
     # exactly as in MujocoPlant (same law, same kernel).
-    from ewb_mj.batch_plant import BatchMujocoPlant
+    from ewb_mj.plants.batched import BatchMujocoPlant
 
     scenario = build_scenario("park", params, load_torque_nm=1500.0, duration_s=0.8)
     single = run_closed_loop(make_plant("mujoco", params, scenario), make_controller("cascaded", params), scenario,
@@ -203,9 +203,9 @@ def test_sweep_runs_a_standstill_scenario(tmp_path, capsys):
 
 
 def test_a_plain_python_controller_needs_only_update(params):
-    # The controller contract (controllers.base): a subclass with nothing but update() runs
+    # The controller contract (ewb_mj.controllers.base): a subclass with nothing but update() runs
     # in the Python loop with the base's defaults; 12 V at mu = 0 stalls at the approach limit.
-    from controllers.base import BrakeController
+    from ewb_mj.controllers.base import BrakeController
 
     class TwelveVolts(BrakeController):
         def update(self, t_s, demand_n, measurement):

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers import make_controller
-from controllers.state_feedback import closed_loop_static_gain, design_state_feedback
-from ewb_mj.metrics import read_timeseries_csv, step_metrics, timeseries_csv
-from ewb_mj.runner import COLUMNS, make_plant, run_closed_loop
-from ewb_mj.scenarios import build_scenario
+from ewb_mj.controllers import make_controller
+from ewb_mj.controllers.state_feedback import closed_loop_static_gain, design_state_feedback
+from ewb_mj.loop.runner import COLUMNS, make_plant, run_closed_loop
+from ewb_mj.loop.scenarios import build_scenario
+from ewb_mj.studies.metrics import read_timeseries_csv, step_metrics, timeseries_csv
 
 MUS = (0.0, 0.25, 0.5, 0.75, 1.0)
 

@@ -11,8 +11,8 @@ import math
 
 import pytest
 
-from ewb_mj.reduced import max_holdable_force_n
-from ewb_mj.statics import solve_statics
+from ewb_mj.model.reduced import max_holdable_force_n
+from ewb_mj.studies.statics import solve_statics
 
 MUS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)
 FORCES = (5e3, 20e3, 40e3)

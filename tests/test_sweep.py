@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from ewb_mj.cli import main
-from ewb_mj.sweep import CampaignSpec, make_cases, parse_range, parse_set, plan_batches
+from ewb_mj.cli.main import main
+from ewb_mj.studies.sweep import CampaignSpec, make_cases, parse_range, parse_set, plan_batches
 
 LINEAR = ["sweep", "--scenario", "step", "--controller", "cascaded", "--mu", "0.2:0.6:2",
           "--stiffness-scale", "0.8:1.2:2", "--direction", "forward", "--duration", "0.1", "--plant", "reduced",

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.trajectory import TrajectoryGenerator, motor_travel_table
+from ewb_mj.controllers.trajectory import TrajectoryGenerator, motor_travel_table
 
 
 def _run(tg: TrajectoryGenerator, demand_n: float, duration_s: float, sign: float = 1.0) -> np.ndarray:

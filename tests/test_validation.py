@@ -11,14 +11,14 @@ import sys
 import numpy as np
 import pytest
 
-from ewb_mj.report import write_report
-from ewb_mj.validation import CampaignConfig, fit_percent, run_campaign
+from ewb_mj.studies.report import write_report
+from ewb_mj.studies.validation import CampaignConfig, fit_percent, run_campaign
 
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("validate")
-    r = subprocess.run([sys.executable, "-m", "ewb_mj.cli", "validate", "--quick", "--out", str(out)],
+    r = subprocess.run([sys.executable, "-m", "ewb_mj", "validate", "--quick", "--out", str(out)],
                        capture_output=True, text=True, timeout=900)
     return out, r
 
@@ -110,7 +110,7 @@ def test_interrupt_leaves_nothing_half_written(tmp_path):
     import time
 
     out = tmp_path / "v"
-    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj.cli", "validate", "--quick", "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj", "validate", "--quick", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(5.0)
     proc.send_signal(signal.SIGINT)

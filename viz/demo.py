@@ -1,8 +1,8 @@
-"""A short open-loop-demanded multibody run recorded with :class:`viz.recorder.RerunRecorder`.
+"""A short open-loop-demanded multibody run recorded with :class:`ewb_mj.viz.recorder.RerunRecorder`.
 
 The disc turns at the bench speed (forward or backward) while a rig servo on the
 motor angle (true states; a test-bench tool like the one in
-:mod:`ewb_mj.statics`, not a wheel-control-unit controller) ramps the clamp force
+:mod:`ewb_mj.studies.statics`, not a wheel-control-unit controller) ramps the clamp force
 to a target and holds it: forward braking moves the wedge along +x, backward
 along -x. Poses, contacts and the signals of the recorder's blueprint are logged.
 """
@@ -15,11 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ewb_mj.mujoco_plant import MujocoPlant
-from ewb_mj.params import BrakeParameters
-from ewb_mj.statics import RigServo
-
-from .recorder import RerunRecorder
+from ewb_mj.model.params import BrakeParameters
+from ewb_mj.plants.multibody import MujocoPlant
+from ewb_mj.studies.statics import RigServo
+from ewb_mj.viz.recorder import RerunRecorder
 
 __all__ = ["record_open_loop_demo", "DemoResult", "DIRECTIONS"]
 

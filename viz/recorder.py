@@ -2,7 +2,7 @@
 
 A :class:`RerunRecorder` writes one Rerun 0.41 recording, headless to an ``.rrd``
 file or live to a spawned viewer. The 3-D scene draws every part with its mesh
-from :func:`ewb_mj.meshes.part_meshes` and poses it per frame on the ``sim_time``
+from :func:`ewb_mj.model.meshes.part_meshes` and poses it per frame on the ``sim_time``
 timeline; the signals are time series under ``signals/<name>``; a blueprint lays
 out the 3-D view beside grouped plots.
 
@@ -61,9 +61,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 import trimesh
 
-from ewb_mj.geometry import RAMP_HALF_LENGTH_M, RAMP_HALF_THICKNESS_M, ROLLER_RADIUS_M, caliper_geometry
-from ewb_mj.meshes import part_meshes
-from ewb_mj.params import BrakeParameters
+from ewb_mj.model.geometry import RAMP_HALF_LENGTH_M, RAMP_HALF_THICKNESS_M, ROLLER_RADIUS_M, caliper_geometry
+from ewb_mj.model.meshes import part_meshes
+from ewb_mj.model.params import BrakeParameters
 
 __all__ = [
     "RerunRecorder",
@@ -368,7 +368,7 @@ class RerunRecorder:
         t_s : simulated time, s.
         data : the simulation's state (``mj_step``/``mj_forward`` done).
         pad_friction_n : optional friction force on the (inner, outer) pad along the
-            caliper's x axis, N (as :attr:`ewb_mj.mujoco_plant.MujocoPlant.pad_friction_n`).
+            caliper's x axis, N (as :attr:`ewb_mj.plants.multibody.MujocoPlant.pad_friction_n`).
 
         Returns
         -------

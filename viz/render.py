@@ -6,11 +6,11 @@ Two renderers:
   visual meshes, at the released pose or at a simulation's pose, optionally
   with the recorder's translation exaggeration. Needs an OpenGL backend: set
   ``MUJOCO_GL=egl`` (or ``osmesa``) before ``mujoco`` is first imported
-  (``python -m viz.render`` does so).
+  (``python -m ewb_mj.viz.render`` does so).
 * :func:`render_recording_png`: the part meshes posed by the transforms logged in
   a Rerun recording (same renderer), which checks the recording itself.
 
-``python -m viz.render --out docs`` writes ``caliper_render.png`` (released
+``python -m ewb_mj.viz.render --out docs`` writes ``caliper_render.png`` (released
 pose, true scale: an overview and a view along -z) and ``wedge_closeup.png``
 (released and backward braking at 10 kN, posed from a recording, translations x20).
 """
@@ -28,12 +28,11 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ewb_mj.builder import caliper_mjcf  # noqa: E402
-from ewb_mj.meshes import write_meshes  # noqa: E402
-from ewb_mj.params import BrakeParameters, nominal_parameters  # noqa: E402
-
-from .readback import read_column  # noqa: E402
-from .recorder import MESH_ENTITIES, PART_COLOURS, exaggerated_poses, released_positions  # noqa: E402
+from ewb_mj.model.meshes import write_meshes  # noqa: E402
+from ewb_mj.model.mjcf import caliper_mjcf  # noqa: E402
+from ewb_mj.model.params import BrakeParameters, nominal_parameters  # noqa: E402
+from ewb_mj.viz.readback import read_column  # noqa: E402
+from ewb_mj.viz.recorder import MESH_ENTITIES, PART_COLOURS, exaggerated_poses, released_positions  # noqa: E402
 
 __all__ = ["render_model_png", "render_recording_png", "visual_model", "compose_png", "recorded_poses", "CAMERAS"]
 
@@ -194,10 +193,10 @@ def render_recording_png(rrd: Path, path: Path, p: BrakeParameters, time_s: floa
 
 def main(argv: list[str] | None = None) -> int:
     """Write the documentation images (see the module docstring)."""
-    parser = argparse.ArgumentParser(prog="python -m viz.render", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m ewb_mj.viz.render", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("docs"), help="directory for the PNGs")
     args = parser.parse_args(argv)
-    from .demo import record_open_loop_demo
+    from ewb_mj.viz.demo import record_open_loop_demo
 
     p = nominal_parameters()
     with tempfile.TemporaryDirectory() as tmp:

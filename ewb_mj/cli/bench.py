@@ -1,0 +1,65 @@
+"""``ewb-mj bench``: how fast the simulation runs on this machine.
+
+Prints the table of :func:`ewb_mj.studies.bench.format_table`, or with ``--json`` the
+figures of :func:`ewb_mj.studies.bench.run_benchmark` as JSON on stdout (``--out FILE``
+also writes them to a file, atomically).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ewb_mj.cli.common import UsageError, add_params_options, params_from_args
+from ewb_mj.files import dumps, write_atomic
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmark: bare physics, closed loop per controller, batches, reduced plant")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--quick", action="store_true", help="a tiny version (checks that it runs)")
+    p.add_argument("--repeats", type=int, default=None, help="timed repeats per figure (default 3, quick 2)")
+    p.add_argument("--batch-sizes", default=None, metavar="N,N,...", help="batch sizes (default 1,16,64,256)")
+    p.add_argument("--controllers", default=None, metavar="NAME,...", help="controllers (default: all)")
+    p.add_argument("--threads", type=int, default=None, help="threads of the batched plant (default: CPU count)")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE.json", help="also write the JSON here")
+    add_params_options(p)
+    p.set_defaults(func=run)
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(s) for s in text.split(","))
+    except ValueError:
+        raise UsageError(f"--batch-sizes: expected N,N,..., got {text!r}") from None
+    if not sizes or any(s < 1 for s in sizes):
+        raise UsageError(f"--batch-sizes: every size must be >= 1, got {text!r}")
+    return sizes
+
+
+def run(args: argparse.Namespace) -> int:
+    from ewb_mj.controllers import CONTROLLER_NAMES
+    from ewb_mj.studies.bench import BATCH_SIZES, CONTROLLERS, format_table, run_benchmark
+
+    params = params_from_args(args)
+    if args.repeats is not None and args.repeats < 1:
+        raise UsageError(f"--repeats: must be >= 1, got {args.repeats}")
+    if args.threads is not None and args.threads < 1:
+        raise UsageError(f"--threads: must be >= 1, got {args.threads}")
+    sizes = _sizes(args.batch_sizes) if args.batch_sizes else BATCH_SIZES
+    controllers = tuple(args.controllers.split(",")) if args.controllers else CONTROLLERS
+    unknown = [c for c in controllers if c not in CONTROLLER_NAMES]
+    if unknown:
+        raise UsageError(f"--controllers: unknown {', '.join(unknown)}; known: {', '.join(CONTROLLER_NAMES)}")
+    if args.out is not None and not args.out.parent.is_dir():
+        raise UsageError(f"--out: {args.out.parent} is not a directory")
+    result = run_benchmark(quick=args.quick, repeats=args.repeats, controllers=controllers, batch_sizes=sizes,
+                           nthread=args.threads, params=params)
+    text = dumps(result) + "\n"
+    if args.out is not None:
+        write_atomic(args.out, text)
+    sys.stdout.write(text if args.json else format_table(result))
+    return 0

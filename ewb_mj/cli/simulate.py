@@ -1,0 +1,428 @@
+"""``ewb-mj simulate``: one closed-loop simulation of a scenario.
+
+Writes ``DIR/timeseries.csv`` (the runner's columns, one row per control
+period) and ``DIR/summary.json`` (the metrics of :mod:`ewb_mj.studies.metrics`, the
+scenario, the options). ``mu-sweep`` runs its five mu values as one batch and
+writes ``DIR/timeseries_mu<mu>.csv`` per mu, with one summary entry each.
+Files are written only after the run has finished, each atomically; bad input
+is reported in one line (exit code 2) before anything is written.
+
+``--demand-file FILE.csv`` replaces the scenario's demand (:mod:`ewb_mj.loop.demand`),
+``--model FILE.xml`` simulates a given MJCF caliper, ``--fail-safe`` models the
+fail-safe release of the ``power-loss`` scenario. A fault scenario's summary
+has a ``fault`` entry (:func:`ewb_mj.loop.faults.assess_faults`).
+
+If the multibody simulation diverges, the run stops with one line on stderr
+(simulated time, what diverged, the setting to change) and exit code 3, and
+writes what it has as ``timeseries.partial.csv`` (``timeseries_mu<mu>.partial.csv``)
+with ``summary.json`` saying ``"complete": false`` and why; a complete run
+says ``"complete": true``. Either removes the other kind's stale series files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ewb_mj.cli.common import (
+    PLANT_LABELS,
+    UsageError,
+    add_params_options,
+    check_choice,
+    choices_epilog,
+    dumps,
+    finite_float,
+    params_from_args,
+    plant_option,
+    prepare_out_dir,
+    write_atomic,
+)
+from ewb_mj.loop.scenarios import (
+    DIRECTIONS,
+    PLANT_KINDS,
+    SCENARIO_NAMES,
+    STANDSTILL_SCENARIO_NAMES,
+    Scenario,
+    build_scenario,
+)
+
+if TYPE_CHECKING:
+    from ewb_mj.plants.multibody import SimulationDiverged
+
+__all__ = ["register", "run", "simulate", "SimulationOutput", "rerun_hook", "check_arguments", "DIVERGED_EXIT_CODE"]
+
+#: The loop's control period, s (every plant steps at it; a run records one row per period).
+CONTROL_PERIOD_S = 1e-4
+
+#: Exit code of a run whose multibody simulation diverged.
+DIVERGED_EXIT_CODE = 3
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="run one closed-loop scenario; write timeseries.csv and summary.json",
+                       epilog=choices_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenario", required=True, help="the scenario (listed below)")
+    p.add_argument("--controller", default="cascaded", help="the controller (listed below; default cascaded)")
+    p.add_argument("--plant", type=plant_option, default="multibody",
+                   help="multibody (the MuJoCo model, default) | reduced (the paper's state-space model)")
+    p.add_argument("--mu", type=finite_float, default=0.4, help="friction coefficient, 0 to 1.5 (default 0.4)")
+    p.add_argument("--direction", default="forward", help="forward | backward braking")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--demand", type=finite_float, default=None, help="force demand of the scenario, N")
+    p.add_argument("--duration", type=finite_float, default=None, help="simulated time, s (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
+    p.add_argument("--rerun", metavar="FILE.rrd", type=Path, default=None,
+                   help="also write a Rerun recording of batch member 0 (mujoco plant)")
+    p.add_argument("--spawn", action="store_true",
+                   help="open a Rerun viewer and stream to it (with --rerun the file is written too; without a "
+                        "display, --rerun's file only)")
+    p.add_argument("--exaggeration", type=finite_float, default=20.0,
+                   help="Rerun: translation exaggeration of wedge, pads, caliper, nut and rod (1 = true scale)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--demand-file", metavar="FILE.csv", type=Path, default=None,
+                   help="force-demand profile replacing the scenario's: CSV with header t_s,demand_n")
+    p.add_argument("--model", metavar="FILE.xml", type=Path, default=None,
+                   help="simulate this MJCF caliper model instead of the one built from the parameters (mujoco plant)")
+    p.add_argument("--voltage", type=finite_float, default=None,
+                   help="open-loop controller: the constant motor terminal voltage, V, in [-U_bat, +U_bat]")
+    p.add_argument("--load-torque", type=finite_float, default=None, metavar="N_M",
+                   help="park, park-unpowered: load torque on the stopped disc from 0.6 s, N m (default 1000; "
+                        "its sign follows --direction)")
+    p.add_argument("--fail-safe", action="store_true",
+                   help="power-loss: model the fail-safe release (same as --scenario power-loss-failsafe)")
+    add_params_options(p)
+    p.set_defaults(func=run)
+
+
+def check_arguments(args: argparse.Namespace, force_range_n: float, supply_voltage_v: float = 12.0) -> None:
+    """Validate the options; :class:`UsageError` naming the first problem."""
+    from ewb_mj.controllers import CONTROLLER_NAMES
+
+    check_choice("--scenario", args.scenario, SCENARIO_NAMES, "scenario")
+    check_choice("--controller", args.controller, CONTROLLER_NAMES, "controller")
+    check_choice("--plant", args.plant, PLANT_KINDS)
+    if args.direction not in DIRECTIONS:
+        raise UsageError(f"--direction: must be forward or backward, got {args.direction!r}")
+    if not 0.0 <= args.mu <= 1.5:
+        raise UsageError(f"--mu: must be in [0, 1.5], got {args.mu:g}")
+    if args.duration is not None and not args.duration >= CONTROL_PERIOD_S:
+        raise UsageError(f"--duration: must be at least one control period ({CONTROL_PERIOD_S:g} s), "
+                         f"got {args.duration:g}")
+    if args.duration is not None and args.duration > 60:
+        raise UsageError(f"--duration: at most 60 s, got {args.duration:g}")
+    if args.demand is not None and not 0.0 <= args.demand <= force_range_n:
+        raise UsageError(f"--demand: must be in [0, {force_range_n:g}] N (the caliper's range), got {args.demand:g}")
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    if getattr(args, "demand_file", None) is not None and args.demand is not None:
+        raise UsageError("--demand and --demand-file: give one of them")
+    if getattr(args, "model", None) is not None and args.plant != "mujoco":
+        raise UsageError("--model: needs --plant multibody")
+    voltage = getattr(args, "voltage", None)
+    if voltage is not None and args.controller != "open-loop":
+        raise UsageError(f"--voltage: only for --controller open-loop, not {args.controller!r}")
+    if voltage is not None and abs(voltage) > supply_voltage_v:
+        raise UsageError(f"--voltage: must be in [-{supply_voltage_v:g}, {supply_voltage_v:g}] V (the supply), "
+                         f"got {voltage:g}")
+    if getattr(args, "load_torque", None) is not None and args.scenario not in ("park", "park-unpowered"):
+        raise UsageError(f"--load-torque: only for the park scenarios, not {args.scenario!r}")
+    if args.scenario in STANDSTILL_SCENARIO_NAMES and args.plant != "mujoco":
+        raise UsageError(f"--scenario {args.scenario}: the reduced model has no standstill friction (no stick at the "
+                         "pads or the screw); use --plant multibody")
+    if getattr(args, "fail_safe", False) and not args.scenario.startswith("power-loss"):
+        raise UsageError(f"--fail-safe: only for the power-loss scenario, not {args.scenario!r}")
+    if getattr(args, "spawn", False):
+        if args.plant != "mujoco":
+            raise UsageError("--spawn: needs --plant multibody (the recording draws the multibody model)")
+        from ewb_mj.viz.recorder import viewer_available
+
+        if args.rerun is None and not viewer_available():
+            raise UsageError("--spawn: no display for a Rerun viewer here; give --rerun FILE.rrd to save instead")
+    if not getattr(args, "exaggeration", 1.0) > 0:
+        raise UsageError(f"--exaggeration: must be > 0, got {args.exaggeration:g}")
+    if args.rerun is not None:
+        if args.plant != "mujoco":
+            raise UsageError("--rerun: needs --plant multibody (the recording draws the multibody model)")
+        if args.rerun.suffix != ".rrd":
+            raise UsageError(f"--rerun: the recording must end in .rrd, got {args.rerun}")
+        parent = args.rerun.parent if str(args.rerun.parent) else Path(".")
+        if not parent.is_dir() or not os.access(parent, os.W_OK):
+            raise UsageError(f"--rerun: {parent} is not a writable directory")
+
+
+class SimulationOutput:
+    """The files a run produces, as text, before they are written."""
+
+    def __init__(self) -> None:
+        self.files: dict[str, str] = {}
+        self.summary: dict = {}
+
+
+def mu_label(mu: float) -> str:
+    """File label of a mu value, e.g. ``0.25`` -> ``mu0.25``."""
+    return f"mu{mu:.2f}"
+
+
+def simulate(params, scenario: Scenario, controller_name: str, plant_kind: str, seed: int = 0,
+             on_sample=None, progress=None, *, model_path: Path | None = None, controller=None,
+             plant=None) -> tuple[dict, SimulationOutput]:
+    """Run a scenario; return the series and the files' contents (nothing written).
+
+    ``controller`` and ``plant`` may be given already built (else they are built
+    here, the controller with the scenario's ``controller_options``). A
+    divergence raises :class:`SimulationDiverged` with ``partial_output`` (a
+    :class:`SimulationOutput` of the rows so far) attached.
+    """
+    from ewb_mj.loop.runner import make_plant, run_closed_loop
+    from ewb_mj.plants.multibody import SimulationDiverged
+
+    if controller is None:
+        controller = build_controller(controller_name, params, scenario)
+    if plant is None:
+        plant = make_plant(plant_kind, params, scenario, seed=seed, model_path=model_path)
+    try:
+        series = run_closed_loop(plant, controller, scenario, on_sample=on_sample, progress=progress)
+    except SimulationDiverged as exc:
+        partial = exc.partial_series
+        exc.partial_output = _output(params, scenario, controller_name, plant_kind, seed, partial, exc) \
+            if partial is not None else None
+        raise
+    return series, _output(params, scenario, controller_name, plant_kind, seed, series, None)
+
+
+def beyond_envelope(params, scenario: Scenario) -> str | None:
+    """The cause of a divergence when the scenario's demand lies beyond the 12 V motor's
+    closed-loop envelope at its mu and direction (:func:`ewb_mj.model.reduced.max_holdable_force_n`),
+    one phrase; None when it does not (or mu changes during the run)."""
+    from ewb_mj.model.reduced import max_holdable_force_n
+
+    if scenario.batch_mu is not None or len(scenario.mu.values) > 1:
+        return None
+    mu = float(scenario.mu.values[0])
+    limit = max_holdable_force_n(params, mu, scenario.direction)
+    peak = max(scenario.demand_n.values)
+    if peak <= limit:
+        return None
+    return (f"the demand {peak / 1e3:g} kN is beyond the envelope at mu = {mu:g}, {scenario.direction}: the 12 V "
+            f"motor holds at most {limit / 1e3:.1f} kN there (ewb-mj statics: max_holdable_force_n), so the "
+            "self-energising wedge ran away; lower the demand")
+
+
+def build_controller(controller_name: str, params, scenario: Scenario, voltage_v: float | None = None):
+    """The controller of a run, with the scenario's controller options (e.g. a halved current limit);
+    ``voltage_v``: the open-loop controller's voltage, V."""
+    from ewb_mj.controllers import make_controller
+
+    options = dict(scenario.controller_options)
+    if voltage_v is not None:
+        options["voltage_v"] = voltage_v
+    return make_controller(controller_name, params, **options)
+
+
+def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, seed: int, series: dict,
+            diverged: SimulationDiverged | None) -> SimulationOutput:
+    from ewb_mj.loop.faults import assess_faults
+    from ewb_mj.loop.runner import COLUMNS, batch_member
+    from ewb_mj.studies.metrics import summarize, timeseries_csv
+
+    out = SimulationOutput()
+    runs = []
+    suffix = ".csv" if diverged is None else ".partial.csv"
+    for b in range(scenario.batch_size):
+        member = batch_member(series, b)
+        summary = summarize(member, scenario, params.supply_voltage_v)
+        if scenario.batch_mu is not None:
+            mu = scenario.batch_mu[b]
+            summary["mu"] = mu
+            name = f"timeseries_{mu_label(mu)}{suffix}"
+        else:
+            summary["mu"] = float(member["mu"][0]) if len(member["mu"]) else float(scenario.mu(0.0))
+            name = f"timeseries{suffix}"
+        summary["timeseries"] = name
+        summary.pop("scenario", None)
+        fault = assess_faults(member, scenario, params) if len(member["t_s"]) else None
+        if fault is not None:
+            summary["fault"] = fault
+        out.files[name] = timeseries_csv(member, COLUMNS)
+        runs.append(summary)
+    out.summary = {
+        "controller": controller_name,
+        "plant": plant_kind,
+        "seed": seed,
+        "complete": diverged is None,
+        **({} if diverged is None else {"diverged": {"time_s": diverged.time_s, "what": diverged.what,
+                                                     "setting": diverged.setting, "message": str(diverged)}}),
+        "scenario": scenario.to_dict(),
+        **({"runs": runs} if scenario.batch_mu is not None else runs[0]),
+    }
+    return out
+
+
+def rerun_hook(recorder):
+    """``on_sample`` adapter for a :class:`ewb_mj.viz.recorder.RerunRecorder`: batch member 0's poses and signals."""
+    from ewb_mj.loop.runner import COLUMNS
+    from ewb_mj.viz.recorder import SIGNAL_LABELS
+
+    names = [n for n in SIGNAL_LABELS if n in COLUMNS]
+
+    def hook(t_s: float, plant, row: dict) -> None:
+        recorder.maybe_log_frame(t_s, plant.data[0], plant.pad_friction_n[0])
+        recorder.log_scalars(t_s, {n: float(row[n][0]) for n in names})
+
+    return hook
+
+
+def _prepare(args: argparse.Namespace):
+    """Validate every input and build the run (nothing written): (params, scenario, controller, plant)."""
+    from ewb_mj.loop.demand import read_demand_csv, with_demand
+    from ewb_mj.loop.runner import make_plant
+
+    params = params_from_args(args)
+    check_arguments(args, params.force_sensor_range_n, params.supply_voltage_v)
+    try:
+        scenario = build_scenario(args.scenario, params, mu=args.mu, direction=args.direction,
+                                  demand_n=args.demand, duration_s=args.duration, fail_safe=args.fail_safe,
+                                  load_torque_nm=getattr(args, "load_torque", None))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.demand_file is not None:
+        try:
+            profile = read_demand_csv(args.demand_file, params.force_sensor_range_n)
+        except ValueError as exc:
+            raise UsageError(f"--demand-file {exc}") from None
+        scenario = with_demand(scenario, profile, str(args.demand_file), args.duration)
+        if scenario.duration_s > 60:
+            raise UsageError(f"--demand-file {args.demand_file}: the profile lasts {scenario.duration_s:g} s; "
+                             "at most 60 s (or give --duration)")
+    try:
+        controller = build_controller(args.controller, params, scenario, getattr(args, "voltage", None))
+    except (ImportError, AttributeError) as exc:
+        raise UsageError(f"--controller {args.controller}: not available ({exc})") from None
+    except (ValueError, ArithmeticError) as exc:
+        raise UsageError(f"--controller {args.controller}: cannot be designed for this parameter set ({exc})") from None
+    try:
+        plant = make_plant(args.plant, params, scenario, seed=args.seed, model_path=args.model)
+    except ValueError as exc:
+        source = f"--model {exc}" if args.model is not None and str(args.model) in str(exc) else str(exc)
+        raise UsageError(source) from None
+    return params, scenario, controller, plant
+
+
+def run(args: argparse.Namespace) -> int:
+    from ewb_mj.plants.multibody import SimulationDiverged
+
+    params, scenario, controller, plant = _prepare(args)
+    out_dir = prepare_out_dir(args.out)
+
+    progress = None
+    bar = None
+    if not args.no_progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=int(round(scenario.duration_s / 1e-4)), unit="step", desc=f"{args.scenario}", leave=False)
+
+        def progress(done: int, total: int) -> None:
+            bar.n = done
+            bar.refresh()
+
+    recorder = None
+    rrd_tmp = None
+    on_sample = None
+    diverged = None
+    try:
+        if args.rerun is not None or args.spawn:
+            from ewb_mj.plants.multibody import compile_model
+            from ewb_mj.viz.recorder import RerunRecorder
+
+            if args.rerun is not None:
+                fd, rrd_tmp = tempfile.mkstemp(dir=args.rerun.parent if str(args.rerun.parent) else ".",
+                                               prefix=f".{args.rerun.name}.", suffix=".tmp.rrd")
+                os.close(fd)
+            recorder = RerunRecorder(Path(rrd_tmp) if rrd_tmp else None, params,
+                                     compile_model(params, model_path=args.model), exaggeration=args.exaggeration,
+                                     spawn=args.spawn, scalar_rate_hz=1000.0)
+            recorder.log_static()
+            on_sample = rerun_hook(recorder)
+        try:
+            series, output = simulate(params, scenario, args.controller, args.plant, seed=args.seed,
+                                      on_sample=on_sample, progress=progress, controller=controller, plant=plant)
+        except SimulationDiverged as exc:
+            if getattr(exc, "partial_output", None) is None:
+                raise
+            diverged, output = exc, exc.partial_output
+        if recorder is not None:
+            recorder.close()
+            recorder = None
+    except BaseException:
+        if recorder is not None:
+            try:
+                recorder.close()
+            except Exception:  # noqa: BLE001 - the run's own error is the one to report
+                pass
+        if rrd_tmp is not None and os.path.exists(rrd_tmp):
+            os.unlink(rrd_tmp)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    output.summary["params"] = params.to_dict()
+    if args.demand_file is not None:
+        output.summary["demand_file"] = str(args.demand_file)
+    if args.model is not None:
+        output.summary["model_file"] = str(args.model)
+    _remove_stale(out_dir, output.files)
+    for name, text in output.files.items():
+        write_atomic(out_dir / name, text)
+    write_atomic(out_dir / "summary.json", dumps(output.summary) + "\n")
+    if rrd_tmp is not None:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(rrd_tmp, 0o666 & ~umask)  # mkstemp creates 0600
+        os.replace(rrd_tmp, args.rerun)
+    if diverged is not None:
+        cause = beyond_envelope(params, scenario)
+        what = f"{cause}; {diverged.what} at t = {diverged.time_s:.4f} s" if cause else str(diverged)
+        sys.stderr.write(f"ewb-mj simulate: error: {what} (partial series written to "
+                         f"{out_dir / next(iter(output.files))})\n")
+        return DIVERGED_EXIT_CODE
+    _print_summary(output.summary, out_dir)
+    return 0
+
+
+def _remove_stale(out_dir: Path, names) -> None:
+    """Remove series files of the other kind (complete / partial) left by an earlier run in the directory."""
+    keep = set(names)
+    for name in list(keep):
+        other = name.replace(".partial.csv", ".csv") if name.endswith(".partial.csv") else \
+            name.removesuffix(".csv") + ".partial.csv"
+        path = out_dir / other
+        if other not in keep and path.is_file():
+            path.unlink()
+
+
+def _fmt(value, spec: str) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return format(value, spec)
+
+
+def _print_summary(summary: dict, out_dir: Path) -> None:
+    runs = summary.get("runs", [summary])
+    print(f"{summary['scenario']['name']}: {summary['controller']} on the "
+          f"{PLANT_LABELS.get(summary['plant'], summary['plant'])} plant")
+    print("  mu    rise[s]  t95[s]  overshoot[%]  ss-error[%]  peak-batt[A]  hold[W]  ramp-rms[%]  diagnosis")
+    for r in runs:
+        print(f"  {_fmt(r.get('mu'), '.2f'):5} {_fmt(r['rise_time_s'], '7.4f')}  {_fmt(r['t95_s'], '6.4f')}  "
+              f"{_fmt(r['overshoot_pct'], '12.2f')}  {_fmt(r['steady_state_error_pct'], '11.2f')}  "
+              f"{_fmt(r['peak_battery_current_a'], '12.1f')}  {_fmt(r['hold_power_w'], '7.2f')}  "
+              f"{_fmt(r.get('ramp_rms_error_pct'), '11.2f')}  "
+              f"{'raised at ' + _fmt(r['diagnosis_time_s'], '.4f') + ' s' if r['diagnosis_raised'] else 'no'}")
+    for r in runs:
+        if "fault" in r:
+            print(f"  fault {r['fault']['kind']} at {r['fault']['fault_time_s']:g} s: {r['fault']['outcome']}")
+    print(f"wrote {out_dir}")

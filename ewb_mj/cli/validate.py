@@ -1,0 +1,85 @@
+"""``ewb-mj validate``: the headless validation campaign, reduced model vs multibody model."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from ewb_mj.cli.common import UsageError, add_params_options, params_from_args, prepare_out_dir
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("validate", help="cross-validate the reduced model against the multibody model")
+    p.add_argument("--out", type=Path, required=True, help="directory for report.md, metrics.json/.csv, plots")
+    p.add_argument("--quick", action="store_true", help="the short campaign (under 2 minutes on 2 cores)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--no-rerun", action="store_true", help="skip the Rerun recording of the representative case")
+    add_params_options(p)
+    p.set_defaults(func=run)
+
+
+def _record_representative(params, path: Path) -> str:
+    """A 10 kN step at mu = 0.4, forward, state feedback, on the multibody plant, recorded to Rerun."""
+    from ewb_mj.cli.simulate import rerun_hook
+    from ewb_mj.controllers import make_controller
+    from ewb_mj.loop.runner import make_plant, run_closed_loop
+    from ewb_mj.loop.scenarios import build_scenario
+    from ewb_mj.viz.recorder import RerunRecorder
+
+    scenario = build_scenario("step", params, mu=0.4)
+    plant = make_plant("mujoco", params, scenario, seed=1)
+    recorder = RerunRecorder(path, params, plant.model)
+    recorder.log_static()
+    run_closed_loop(plant, make_controller("state-feedback", params), scenario, on_sample=rerun_hook(recorder))
+    recorder.close()
+    return path.name
+
+
+def run(args: argparse.Namespace) -> int:
+    from ewb_mj.studies.report import write_report
+    from ewb_mj.studies.validation import full_config, run_campaign
+
+    params = params_from_args(args)
+    if args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    out = prepare_out_dir(args.out)
+    cfg = full_config() if not args.quick else None
+    if cfg is None:
+        from ewb_mj.studies.validation import quick_config
+
+        cfg = quick_config()
+    start = time.time()
+    show = sys.stderr.isatty()
+
+    def progress(iterable, total):
+        if not show:
+            return iterable
+        from tqdm import tqdm
+
+        return tqdm(iterable, total=total, unit="case", desc=f"validate ({cfg.name})")
+
+    results = run_campaign(params, cfg, progress=progress, workers=args.workers)
+    recording = None
+    if not args.no_rerun:
+        recording = _record_representative(params, out / "representative.rrd")
+    metrics = write_report(results, out, cfg.name, recording=recording)
+    s = metrics["summary"]
+    checks = s["baseline_checks"]
+    print(f"validation ({cfg.name}) finished in {time.time() - start:.0f} s: {len(metrics['cases'])} cases")
+    print(f"  report:    {out / 'report.md'}")
+    print(f"  metrics:   {out / 'metrics.json'}, {out / 'metrics.csv'}")
+    if recording:
+        print(f"  recording: {out / recording}  (ewb-mj view {out / recording})")
+    print(f"  slow poles within {s['baseline_slow_pole_error_max_pct']:.2f} % (<= 5 %), "
+          f"magnitude within {s['baseline_mag_error_max_db_50hz']:.2f} dB (<= 1 dB), "
+          f"phase within {s['baseline_phase_error_max_deg_50hz']:.1f} deg (<= 10 deg) up to 50 Hz")
+    print(f"  closed-loop force fit >= {s['baseline_closed_loop_force_fit_min_pct']:.1f} % for every controller "
+          "and mu (>= 95 %)")
+    print(f"  efficiency screw on its sliding branch (reduced model with eta_f or 1/eta_b): slow poles within "
+          f"{s['efficiency_screw_slow_pole_error_max_pct']:.2f} % (<= 5 %) over "
+          f"{s['efficiency_screw_operating_points']} points; stuck (a hold) the linear model does not apply "
+          f"({s['stuck_screw_slow_pole_error_max_pct']:.0f} %)")
+    print(f"  region: {s['region_statement']}")
+    return 0 if all(checks.values()) else 1

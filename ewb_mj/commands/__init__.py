@@ -1,1 +1,0 @@
-"""Subcommands of the ``ewb-mj`` command line, one module each."""

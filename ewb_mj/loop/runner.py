@@ -1,0 +1,266 @@
+"""The closed-loop runner: a scenario drives a plant, a controller closes the loop.
+
+Per control period ``dt`` (the plant's ``control_period_s``), at time ``t_k``:
+
+1. the scenario sets the friction coefficient, the bench drum's speed demand
+   and any fault due by ``t_k`` on the plant (:class:`ewb_mj.loop.faults.FaultInjector`);
+2. the controller turns the demand and the measurement of ``t_k`` into a motor
+   voltage (``controller.update``); after a power loss with the fail-safe
+   modelled, the fail-safe release's voltage replaces it;
+3. the plant advances to ``t_{k+1}`` (``plant.step``), and one row is recorded
+   at ``t_{k+1}``: the true states after the step, the measurement the plant
+   returns, the voltage applied during the step, the demand and trajectory of
+   the step.
+
+Every recorded series has shape ``(T, B)`` (``t_s``: ``(T,)``), so a batch
+runs as one call; :func:`batch_member` picks one simulation.
+
+When the multibody plant diverges (:class:`ewb_mj.plants.multibody.SimulationDiverged`)
+the run stops; the exception carries the rows recorded so far as ``partial_series``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ewb_mj.controllers.closed_loop import COLUMNS, RecordedRow
+from ewb_mj.controllers.hold import HoldOptions, StandstillHold
+from ewb_mj.loop.compiled import native_eligible, run_native
+from ewb_mj.loop.faults import FailSafeRelease, FaultInjector
+from ewb_mj.loop.scenarios import PLANT_KINDS, Scenario
+from ewb_mj.model.params import BrakeParameters
+from ewb_mj.plants.divergence import CHECK_INTERVAL_S
+from ewb_mj.plants.interface import BrakePlant
+
+__all__ = ["run_closed_loop", "make_plant", "batch_member", "COLUMNS", "PLANT_KINDS"]
+
+
+#: ``on_sample(t_s, plant, row)``: called after every recorded step; ``row`` maps
+#: the column names (:data:`COLUMNS`, from :class:`RecordedRow`) to arrays of shape (B,) (``t_s``: a float).
+SampleHook = Callable[[float, BrakePlant, dict], None]
+
+
+def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int | None = 0,
+               control_period_s: float = 1e-4, model_path: str | Path | None = None) -> BrakePlant:
+    """The plant a scenario needs: ``"mujoco"`` (:class:`MujocoPlant`) or ``"linear"`` (:class:`ReducedPlant`).
+
+    Batch size and disc mode come from the scenario; the reduced plant is
+    linearised (backward rod, nonlinear caliper) at the scenario's largest demand.
+    ``model_path``: an MJCF file for the multibody plant instead of the built model.
+    """
+    if kind == "mujoco":
+        from ewb_mj.plants.multibody import MujocoPlant
+
+        return MujocoPlant(params, batch_size=scenario.batch_size, control_period_s=control_period_s,
+                           disc_mode=scenario.disc_mode, seed=seed, model_path=model_path)
+    if model_path is not None:
+        raise ValueError(f"model file {model_path}: needs the mujoco plant")
+    if scenario.needs_standstill_friction:
+        raise ValueError(f"scenario {scenario.name!r}: the reduced model has no standstill friction (no stick at the "
+                         "pads or the screw); it needs the mujoco plant")
+    if kind == "linear":
+        from ewb_mj.plants.reduced import ReducedPlant
+
+        operating = max(max(scenario.demand_n.values), 1e3)
+        return ReducedPlant(params, batch_size=scenario.batch_size, control_period_s=control_period_s,
+                            operating_clamp_force_n=operating, disc_mode=scenario.disc_mode, seed=seed)
+    raise ValueError(f"unknown plant {kind!r}; known: {', '.join(PLANT_KINDS)}")
+
+
+def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: dict) -> None:
+    mu = scenario.mu_at(t_s)
+    injector: FaultInjector = state["faults"]
+    jump = injector.mu_override(t_s)
+    if jump is not None:
+        mu = np.full(mu.shape, jump)
+    if state["mu_resolution"] > 0:
+        mu = np.round(mu / state["mu_resolution"]) * state["mu_resolution"]
+    if not np.array_equal(mu, state.get("mu")):
+        plant.set_friction(mu)
+        state["mu"] = mu
+    if scenario.disc_mode == "bench":
+        w = scenario.disc_speed_rad_s(t_s)
+        if w != state["disc_target"]:
+            # The drum's speed control follows a new target (the reduced plant takes it at once).
+            if hasattr(plant, "set_disc_target"):
+                plant.set_disc_target(w)
+            else:
+                plant.set_disc_speed(w)
+            state["disc_target"] = w
+    load = scenario.load_torque_nm(t_s)
+    if load != state["load_torque_nm"]:
+        plant.set_load_torque(load)
+        state["load_torque_nm"] = load
+    if "last_measurement" in state:
+        injector.apply(plant, t_s, state["last_measurement"])
+
+
+def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, duration_s: float | None = None,
+                    record_every: int = 1, mu_resolution: float = 1e-3, on_sample: SampleHook | None = None,
+                    progress: Callable[[int, int], None] | None = None,
+                    fail_safe: FailSafeRelease | None = None, native: bool = True,
+                    hold: HoldOptions | None = None) -> dict[str, np.ndarray]:
+    """Run a scenario in closed loop; return the recorded time series.
+
+    Parameters
+    ----------
+    plant : a :class:`ewb_mj.plants.interface.BrakePlant` whose batch size is the
+        scenario's (``scenario.batch_size``) and whose disc mode matches; it is reset.
+    controller : a :class:`ewb_mj.controllers.base.BrakeController`; it is reset, and
+        its trajectory generator switched to the scenario's mode when it has
+        ``set_trajectory_mode``.
+    scenario : the :class:`ewb_mj.loop.scenarios.Scenario`.
+    duration_s : override of the scenario's duration, s.
+    record_every : record one row every this many control periods.
+    mu_resolution : a changing mu (``fade``) is applied in steps of this size
+        (the reduced plant discretises its model once per distinct mu); 0: exact.
+    on_sample : hook called after every recorded step, ``on_sample(t_s, plant, row)``
+        (e.g. a Rerun recorder logging ``plant.data[0]``).
+    progress : called as ``progress(done_steps, total_steps)`` every 500 steps and at the end.
+    fail_safe : the release mechanism of a scenario with ``fail_safe`` (None: the default
+        :class:`ewb_mj.loop.faults.FailSafeRelease`).
+    native : run compiled (:mod:`ewb_mj.loop.compiled`) where possible: one multibody
+        simulation, a scenario without faults or fail-safe, no ``on_sample`` (every
+        controller has its compiled loops). Same series to the last bit; False: always
+        the Python loop.
+    hold : the wheel control unit's standstill hold between the controller and the
+        bridge (:mod:`ewb_mj.controllers.hold`; None: the default :class:`HoldOptions`, on).
+
+    Returns
+    -------
+    dict
+        :data:`COLUMNS` -> arrays; ``t_s`` has shape (T,), the others (T, B)
+        (``diagnosis_flag`` bool), plus ``diagnosis_time_s`` (B,) (NaN: never raised).
+    """
+    b = plant.batch_size
+    if b != scenario.batch_size:
+        raise ValueError(f"plant batch size {b} does not match the scenario's {scenario.batch_size}")
+    mode = getattr(plant, "disc_mode", "bench")
+    if mode != scenario.disc_mode:
+        raise ValueError(f"scenario {scenario.name!r} needs disc_mode={scenario.disc_mode!r}, the plant has {mode!r}")
+    if record_every < 1:
+        raise ValueError(f"record_every: must be >= 1, got {record_every}")
+    duration = scenario.duration_s if duration_s is None else float(duration_s)
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration: must be > 0 s, got {duration}")
+    dt = plant.control_period_s
+    n_steps = int(round(duration / dt))
+    n_rows = n_steps // record_every
+
+    plant.reset()
+    if hasattr(plant, "clear_faults"):
+        plant.clear_faults()
+    controller.reset(b)
+    controller.set_trajectory_mode(scenario.trajectory_mode)
+    plant.set_disc_speed(scenario.disc_speed_rad_s(0.0))
+    injector = FaultInjector(scenario, plant.params, fail_safe)
+    state: dict = {"faults": injector, "disc_target": scenario.disc_speed_rad_s(0.0),
+                   "mu_resolution": float(mu_resolution), "load_torque_nm": 0.0}
+    _apply_scenario(plant, scenario, 0.0, state)
+    measurement = plant.measure()
+    from ewb_mj.plants.multibody import SimulationDiverged
+
+    out = {name: np.zeros((n_rows, b)) for name in COLUMNS if name != "t_s"}
+    out["t_s"] = np.zeros(n_rows)
+    out["diagnosis_flag"] = np.zeros((n_rows, b), dtype=bool)
+    row_i = 0
+    # Fast path for the plant's own power bookkeeping (same formulas as BrakePlant).
+    own_power = (type(plant).battery_current_a is BrakePlant.battery_current_a
+                 and type(plant).motor_power_w is BrakePlant.motor_power_w)
+    supply_v, quiescent_a = plant.params.supply_voltage_v, plant.params.quiescent_current_a
+    varying = bool((len(scenario.mu.times_s) > 1 and scenario.batch_mu is None) or scenario.faults
+                   or (scenario.disc_mode == "bench" and len(scenario.disc_speed_rad_s.times_s) > 1)
+                   or len(scenario.load_torque_nm.times_s) > 1)
+    demand_value = None
+    demand = np.zeros(b)
+    failsafe = scenario.fail_safe
+    supervisor = StandstillHold(b, dt, hold)
+    if native and native_eligible(plant, controller, scenario, on_sample=on_sample):
+        try:
+            run_native(plant, controller, scenario, out, measurement, n_steps=n_steps, record_every=record_every,
+                       mu_resolution=float(mu_resolution), progress=progress, hold=supervisor)
+        except SimulationDiverged as exc:
+            exc.partial_series = _truncate(out, exc.partial_rows, controller)
+            raise
+        out["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
+        return out
+    check_every = max(1, int(round(CHECK_INTERVAL_S / dt)))
+    for k in range(n_steps):
+        t = k * dt
+        if varying:
+            state["last_measurement"] = measurement
+            _apply_scenario(plant, scenario, t, state)
+        value = scenario.demand_n(t)
+        if value != demand_value:
+            demand = np.full(b, value)
+            demand_value = value
+        voltage = np.array(controller.update(t, demand, measurement), dtype=float)
+        supervisor.apply(demand, measurement.clamp_force_n, measurement.wheel_direction, voltage)
+        if failsafe:
+            voltage = injector.voltage(voltage, measurement)
+        try:
+            measurement = plant.step(voltage)
+            if (k + 1) % check_every == 0 and not np.all(np.isfinite(plant.true_state)):
+                # Any plant (the reduced one has no checks of its own), e.g. a NaN voltage.
+                raise SimulationDiverged(
+                    f"diverged at t = {(k + 1) * dt:.4f} s: non-finite state; the controller or the parameter set "
+                    "gives an unstable loop", time_s=(k + 1) * dt, what="non-finite state",
+                    setting="check the parameter set")
+        except SimulationDiverged as exc:
+            exc.partial_series = _truncate(out, row_i, controller)
+            raise
+        if (k + 1) % record_every == 0 and row_i < n_rows:
+            x = plant.true_state
+            u = plant.last_voltage_v
+            if own_power:
+                power = u * x[:, 4]
+                battery = power / supply_v + quiescent_a
+            else:
+                power, battery = plant.motor_power_w, plant.battery_current_a
+            values = RecordedRow(
+                demand_n=demand, trajectory_n=controller.trajectory_n, clamp_force_n=plant.clamp_force_n,
+                clamp_force_measured_n=measurement.clamp_force_n, motor_angle_rad=x[:, 2],
+                motor_angle_measured_rad=measurement.motor_angle_rad, motor_speed_rad_s=x[:, 3],
+                motor_current_a=x[:, 4], motor_current_demand_a=controller.current_demand_a, motor_voltage_v=u,
+                motor_power_w=power, battery_current_a=battery, wedge_position_m=x[:, 0],
+                brake_torque_nm=plant.brake_torque_nm, mu=plant.friction_coefficient,
+                disc_speed_rad_s=plant.disc_speed_rad_s, wheel_direction=measurement.wheel_direction,
+                diagnosis_flag=controller.diagnosis_flag, disc_angle_rad=plant.disc_angle_rad,
+                load_torque_nm=plant.load_torque_nm, standstill_hold=supervisor.holding.astype(float))
+            row = values._asdict()
+            t_row = (k + 1) * dt
+            out["t_s"][row_i] = t_row
+            for name, value in row.items():
+                out[name][row_i] = value
+            row_i += 1
+            if on_sample is not None:
+                on_sample(t_row, plant, row)
+        if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n_steps):
+            progress(k + 1, n_steps)
+    out["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
+    return out
+
+
+def _truncate(out: dict[str, np.ndarray], rows: int, controller) -> dict[str, np.ndarray]:
+    """The first ``rows`` rows of a run's series (a run stopped early)."""
+    part = {name: value[:rows].copy() for name, value in out.items()}
+    part["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
+    return part
+
+
+def batch_member(series: dict[str, np.ndarray], index: int) -> dict[str, np.ndarray]:
+    """One simulation of a batch run: every (T, B) series as (T,)."""
+    out = {}
+    for name, value in series.items():
+        if name == "t_s":
+            out[name] = value
+        elif value.ndim == 2:
+            out[name] = value[:, index]
+        elif value.ndim == 1 and name != "t_s":
+            out[name] = value[index]
+        else:
+            out[name] = value
+    return out

@@ -1,0 +1,142 @@
+"""The reduced plant: the paper's fifth-order model behind the plant interface.
+
+Within one flank the model is the linear (affine) state-space model of
+:mod:`ewb_mj.model.reduced`, discretised with a zero-order hold at the control period,
+so a controller sees exactly the paper's model. The plant picks the flank from
+the sign of ``x_W`` (forward flank for ``x_W >= 0``) and the friction's sign
+from the disc's direction of rotation, so a reversal and backward braking run on
+the same plant; at standstill the friction vanishes (the paper's mu = 0).
+Backward braking, and the nonlinear caliper, use the model linearised at
+``operating_clamp_force_n``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ewb_mj.model.params import BrakeParameters
+from ewb_mj.model.reduced import ReducedModel, reduced_model, screw_torque_factors
+from ewb_mj.plants.interface import BrakePlant, Measurement
+
+__all__ = ["ReducedPlant", "region_screw_efficiency"]
+
+
+def region_screw_efficiency(params: BrakeParameters, mu_signed: float) -> float:
+    """The reduced model's ``screw_efficiency`` on the screw's sliding branch of an apply, at a
+    signed mu (negative when the friction pushes the wedge out): ``eta_f`` while the motor
+    pushes the wedge in against the load (``mu_signed < tan alpha``), ``1 / eta_b`` while the
+    wedge's pull drives the motor; 1 for the ideal screw."""
+    drive, back = screw_torque_factors(params)
+    return 1.0 / (drive if mu_signed < math.tan(params.wedge_angle_rad) else back)
+
+
+class ReducedPlant(BrakePlant):
+    """A batch of reduced-model simulations.
+
+    Parameters
+    ----------
+    params : parameter set.
+    batch_size : number of simulations.
+    control_period_s : ZOH discretisation step, s.
+    operating_clamp_force_n : linearisation point for backward braking and the
+        nonlinear caliper, N.
+    screw_efficiency : constant screw efficiency eta of the model (1: ideal), or None (the
+        default): the sliding branch of the parameter set's screw in each region, as the
+        multibody model's screw slides during an apply: ``eta_f`` where the motor drives
+        the load (the effective mu below tan alpha), ``1 / eta_b`` where the wedge's pull
+        drives the motor (:func:`region_screw_efficiency`; 1 for the ideal screw). The
+        reduced model has no stick: at a hold its screw keeps sliding.
+    disc_mode : ``"bench"`` (disc speed held) or ``"free"`` (rig inertia braked).
+    seed : sensor noise seed.
+    """
+
+    def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
+                 operating_clamp_force_n: float = 10e3, screw_efficiency: float | None = None, disc_mode: str = "bench",
+                 seed: int | None = 0) -> None:
+        super().__init__(params, batch_size, control_period_s, seed)
+        if disc_mode not in ("bench", "free"):
+            raise ValueError(f"disc_mode: must be bench or free, got {disc_mode!r}")
+        self.operating_clamp_force_n = float(operating_clamp_force_n)
+        self.screw_efficiency = None if screw_efficiency is None else float(screw_efficiency)
+        self.disc_mode = disc_mode
+        self._cache: dict[tuple[float, int], tuple[ReducedModel, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._x = np.zeros((self.batch_size, 5))
+        self._disc = np.zeros(self.batch_size)
+        self.reset()
+
+    def _discrete(self, mu_signed: float, flank: int) -> tuple[ReducedModel, np.ndarray, np.ndarray, np.ndarray]:
+        key = (round(mu_signed, 12), flank)
+        if key not in self._cache:
+            direction = "forward" if flank > 0 else "backward"
+            eta = (region_screw_efficiency(self.params, mu_signed) if self.screw_efficiency is None
+                   else self.screw_efficiency)
+            model = reduced_model(self.params, abs(mu_signed), direction, self.operating_clamp_force_n,
+                                  screw_efficiency=eta,
+                                  friction_sign=1.0 if mu_signed >= 0 else -1.0)
+            ad, bd, ed = model.discretize(self.control_period_s)
+            self._cache[key] = (model, ad, bd[:, 0], ed)
+        return self._cache[key]
+
+    def _regions(self) -> list[tuple[float, int]]:
+        flank = np.where(self._x[:, 0] >= 0.0, 1, -1)
+        rotation = np.sign(self._disc)
+        mu_signed = self.friction_coefficient * rotation * flank
+        return list(zip(mu_signed.tolist(), flank.tolist()))
+
+    def reset(self, state: np.ndarray | None = None) -> Measurement:
+        self._x = np.zeros((self.batch_size, 5)) if state is None else np.array(
+            np.broadcast_to(np.asarray(state, dtype=float), (self.batch_size, 5)))
+        self.time_s = 0.0
+        self.last_voltage_v = np.zeros(self.batch_size)
+        self._disc_angle = np.zeros(self.batch_size)
+        return self.measure()
+
+    def set_disc_speed(self, speed_rad_s: np.ndarray | float) -> None:
+        self._disc = np.broadcast_to(np.asarray(speed_rad_s, dtype=float), (self.batch_size,)).copy()
+
+    def set_disc_target(self, speed_rad_s: np.ndarray | float) -> None:
+        """On the reduced plant the bench holds the disc speed exactly."""
+        self.set_disc_speed(speed_rad_s)
+
+    def _advance(self, motor_voltage_v: np.ndarray) -> None:
+        x_new = np.empty_like(self._x)
+        for b, key in enumerate(self._regions()):
+            _, ad, bd, ed = self._discrete(*key)
+            x_new[b] = ad @ self._x[b] + bd * motor_voltage_v[b] + ed
+        self._x = x_new
+        self._disc_angle = self._disc_angle + self._disc * self.control_period_s
+        if self.disc_mode == "free":
+            torque = self.brake_torque_nm
+            inertia = self.params.rig_inertia_kg_m2 + 0.5 * self.params.disc_mass_kg * self.params.disc_radius_m**2
+            new = self._disc - torque / inertia * self.control_period_s
+            # Friction stops the disc; it does not reverse it.
+            self._disc = np.where(np.sign(new) != np.sign(self._disc), 0.0, new)
+
+    @property
+    def true_state(self) -> np.ndarray:
+        return self._x.copy()
+
+    @property
+    def disc_angle_rad(self) -> np.ndarray:
+        """Disc rotation since the start, rad (the disc speed integrated per control period)."""
+        return self._disc_angle.copy()
+
+    @property
+    def clamp_force_n(self) -> np.ndarray:
+        out = np.empty(self.batch_size)
+        for b, key in enumerate(self._regions()):
+            model = self._discrete(*key)[0]
+            out[b] = model.C[0] @ self._x[b] + model.f[0]
+        # Contact is unilateral: the pads cannot pull on the disc.
+        return np.maximum(out, 0.0)
+
+    @property
+    def brake_torque_nm(self) -> np.ndarray:
+        rotation = np.sign(self._disc)
+        return 2.0 * self.friction_coefficient * self.clamp_force_n * self.params.effective_radius_m * rotation
+
+    @property
+    def disc_speed_rad_s(self) -> np.ndarray:
+        return self._disc.copy()

@@ -1,0 +1,332 @@
+"""Benchmark of the simulation on the machine it runs on.
+
+Every figure is the median of ``repeats`` timed runs, in wall-clock time and,
+as ``cpu_*``, in process CPU time (all threads; the figures to read when other
+processes load the machine):
+
+* ``bare_physics``: microseconds per ``mj_step`` of the caliper model at its
+  timestep, stepped in C (``mj_step(m, d, nstep)``) from a clamped state, and
+  the real-time factor that gives;
+* ``closed_loop``: one closed-loop run of the ``step`` scenario per controller,
+  three ways: compiled (``plant="compiled"``: :class:`~ewb_mj.plants.multibody.MujocoPlant`
+  run by :mod:`ewb_mj.loop.compiled`, the default of every single run), the same
+  plant stepped by the Python loop (``plant="python"``, ``native=False``) and the
+  batched plant with one simulation (``plant="batch"``): real-time factor
+  (simulated s per wall s), microseconds per control period, and the wall time
+  over the bare ``mj_step`` loop of the same number of steps (``wall_over_bare``:
+  the cost of the controller, sensors and plant bookkeeping in the loop);
+* ``batched``: the cascaded controller on batches of simulations: simulated
+  seconds (summed over the batch) per wall second, the same for the bare batched
+  physics (``mujoco.batch.Batch.step(nstep=...)``), the closed loop's time on top
+  of it (``python_overhead_pct``, from two separate timings), the time spent
+  outside the physics calls within the same closed-loop run over the time inside
+  them (``python_share_pct``: controller, sensors, friction laws, runner; immune
+  to the machine's speed drifting between two timings) and the throughput over
+  one simulation's;
+* ``reduced``: the closed loop on the reduced (linear) plant.
+
+``run_benchmark(quick=True)`` runs a tiny version (CI checks the command, not
+the numbers).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable, Sequence
+
+import mujoco
+import numpy as np
+
+from ewb_mj.model.params import BrakeParameters, nominal_parameters
+
+__all__ = ["run_benchmark", "format_table", "CONTROLLERS", "BATCH_SIZES"]
+
+CONTROLLERS = ("cascaded", "state-feedback", "state-feedback-no-pi", "hybrid")
+BATCH_SIZES = (1, 16, 64, 256)
+
+
+def _median_time(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    return _median_times([fn], repeats)[0]
+
+
+def _median_times(fns: Sequence[Callable[[], object]], repeats: int) -> list[tuple[float, float]]:
+    """Median wall time and process CPU time (all threads) of each function, s.
+
+    The repeats alternate between the functions, so that a change of the machine's
+    load during the benchmark affects all of them alike. The CPU time is the figure
+    to read on a loaded machine (other processes take wall time, not CPU time).
+    """
+    times: list[list[tuple[float, float]]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for fn, t in zip(fns, times, strict=True):
+            t0, c0 = time.perf_counter(), time.process_time()
+            fn()
+            t.append((time.perf_counter() - t0, time.process_time() - c0))
+    return [(statistics.median(w for w, _ in t), statistics.median(c for _, c in t)) for t in times]
+
+
+def _clamped_state(p: BrakeParameters) -> tuple[mujoco.MjModel, np.ndarray]:
+    """The model and an integration state with the brake clamped (contacts loaded) at bench speed,
+    the dry-friction bounds set as in a closed-loop step."""
+    from ewb_mj.plants.multibody import compile_model
+
+    m = compile_model(p)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.keyframe("released").id)
+    d.ctrl[m.actuator("motor").id] = 2.0
+    d.ctrl[m.actuator("disc_speed").id] = p.bench_disc_speed_rad_s
+    d.qvel[m.joint("disc_rotation").dofadr[0]] = p.bench_disc_speed_rad_s
+    mujoco.mj_step(m, d, 1500)
+    # The pads' and the screw's dry-friction rows as the loop sets them (mu = 0.4, sliding):
+    # the bare physics solves the same constraints as a closed-loop step.
+    from ewb_mj.plants.kernels import screw_band
+
+    for sensor, tendon in (("pad_inner_normal_force", "pad_inner_slip"), ("pad_outer_normal_force", "pad_outer_slip")):
+        m.tendon_frictionloss[m.tendon(tendon).id] = 0.4 * d.sensordata[m.sensor(sensor).adr[0]]
+    screw = m.tendon("screw").id
+    load_torque = p.screw_ratio_m_per_rad * (m.tendon_stiffness[screw] * d.ten_length[screw]
+                                             + m.tendon_damping[screw] * d.ten_velocity[screw])
+    m.dof_frictionloss[m.joint("spindle_rotation").dofadr[0]] = screw_band(p)[0] * abs(load_torque)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    return m, state
+
+
+def bare_physics(p: BrakeParameters, n_steps: int, repeats: int) -> dict:
+    """Microseconds per bare ``mj_step`` (C loop) from a clamped state."""
+    m, state = _clamped_state(p)
+    d = mujoco.MjData(m)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+
+    def run() -> None:
+        mujoco.mj_setState(m, d, state, spec)
+        mujoco.mj_step(m, d, n_steps)
+
+    wall, cpu = _median_time(run, repeats)
+    us = wall / n_steps * 1e6
+    return {"us_per_step": us, "cpu_us_per_step": cpu / n_steps * 1e6, "realtime_factor": m.opt.timestep * 1e6 / us,
+            "timestep_s": m.opt.timestep, "steps": n_steps}
+
+
+def _scenario(p: BrakeParameters, duration_s: float, batch: int):
+    from ewb_mj.loop.scenarios import build_scenario
+
+    s = build_scenario("step", p, duration_s=duration_s)
+    if batch > 1:
+        s = dataclasses.replace(s, batch_mu=tuple(float(v) for v in np.linspace(0.2, 0.8, batch)))
+    return s
+
+
+def closed_loop(p: BrakeParameters, controller, plant_factory: Callable, duration_s: float,
+                batch: int = 1, native: bool = True) -> Callable[[], object]:
+    """One closed-loop run of the step scenario (a function to time)."""
+    from ewb_mj.loop.runner import run_closed_loop
+
+    scenario = _scenario(p, duration_s, batch)
+    plant = plant_factory(scenario)
+    return lambda: run_closed_loop(plant, controller, scenario, native=native)
+
+
+class _TimedBatch:
+    """A ``mujoco.batch.Batch`` whose ``step`` calls are timed (``seconds``: their total)."""
+
+    def __init__(self, batch) -> None:
+        self._batch = batch
+        self.seconds = 0.0
+
+    def step(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return self._batch.step(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def __getattr__(self, name: str):
+        return getattr(self._batch, name)
+
+
+def python_share(p: BrakeParameters, controller, batch: int, duration_s: float, nthread: int,
+                 repeats: int) -> float:
+    """Median over repeats of the time outside the batched plant's physics calls over the
+    time inside them, in one closed-loop run each, percent."""
+    from ewb_mj.loop.runner import run_closed_loop
+    from ewb_mj.plants.batched import BatchMujocoPlant
+
+    scenario = _scenario(p, duration_s, batch)
+    plant = BatchMujocoPlant(p, batch, nthread=min(nthread, batch))
+    timed = _TimedBatch(plant.batch)
+    plant.batch = timed
+    shares = []
+    for _ in range(repeats):
+        timed.seconds = 0.0
+        t0 = time.perf_counter()
+        run_closed_loop(plant, controller, scenario)
+        wall = time.perf_counter() - t0
+        shares.append(100.0 * (wall - timed.seconds) / timed.seconds)
+    return statistics.median(shares)
+
+
+def bare_batch(p: BrakeParameters, batch: int, n_steps: int, nthread: int) -> Callable[[], None]:
+    """``n_steps`` bare batched steps of ``batch`` clamped simulations, in C (a function to time)."""
+    m, state = _clamped_state(p)
+    b = mujoco.batch.Batch(m, batch, nthread=nthread)
+    b.bind("sensordata")  # the plant's bound outputs, copied after each call
+    b.bind("ten_velocity")
+    b.bind("ten_length")
+
+    def run() -> None:
+        b.state[:] = state
+        b.step(nstep=n_steps)
+
+    return run
+
+
+def run_benchmark(*, quick: bool = False, repeats: int | None = None, controllers: Sequence[str] = CONTROLLERS,
+                  batch_sizes: Sequence[int] = BATCH_SIZES, nthread: int | None = None,
+                  params: BrakeParameters | None = None) -> dict:
+    """Run the benchmark; return the figures (see the module docstring).
+
+    Parameters
+    ----------
+    quick : tiny durations (a smoke test; the numbers mean little).
+    repeats : timed repeats per figure (default 5, quick 2).
+    controllers : controllers of the closed-loop figures.
+    batch_sizes : batch sizes of the batched figures.
+    nthread : threads of the batched plant (default: CPU count).
+    params : parameter set (default: nominal).
+    """
+    import mujoco.batch  # noqa: F401 - the batch module is not imported by ``import mujoco``
+
+    from ewb_mj.controllers import make_controller
+    from ewb_mj.plants.batched import BatchMujocoPlant
+    from ewb_mj.plants.multibody import MujocoPlant
+    from ewb_mj.plants.reduced import ReducedPlant
+
+    p = params or nominal_parameters()
+    repeats = repeats or (2 if quick else 5)
+    nthread = nthread or os.cpu_count() or 1
+    dt = p.timestep_s
+    loop_s = 0.005 if quick else 0.5
+    batch_s = 0.002 if quick else 0.05
+    out: dict = {
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                    "mujoco": mujoco.__version__, "numpy": np.__version__, "nthread": nthread,
+                    "load_average_start": os.getloadavg()[0]},
+        "quick": quick, "repeats": repeats, "timestep_s": dt,
+    }
+    bare = bare_physics(p, int(round((0.02 if quick else 0.5) / dt)), repeats)
+    out["bare_physics"] = bare
+    bare_s_per_step = bare["us_per_step"] * 1e-6
+
+    n_loop = int(round(loop_s / dt))
+    out["closed_loop"] = {}
+    for name in controllers:
+        ctrl = make_controller(name, p)
+        entry = {}
+        kinds = {"compiled": (lambda s: MujocoPlant(p, s.batch_size), True),
+                 "python": (lambda s: MujocoPlant(p, s.batch_size), False),
+                 "batch": (lambda s: BatchMujocoPlant(p, s.batch_size, nthread=1), True)}
+        runs = [closed_loop(p, ctrl, f, loop_s, native=native) for f, native in kinds.values()]
+        for run in runs:
+            run()  # compile (or load) the kernels, warm the caches
+        walls = _median_times(runs, repeats)
+        for kind, (wall, cpu) in zip(kinds, walls, strict=True):
+            entry[kind] = {"realtime_factor": loop_s / wall, "us_per_step": wall / n_loop * 1e6,
+                           "cpu_us_per_step": cpu / n_loop * 1e6,
+                           "wall_over_bare": wall / (n_loop * bare_s_per_step),
+                           "cpu_over_bare": cpu / (n_loop * bare["cpu_us_per_step"] * 1e-6)}
+        out["closed_loop"][name] = entry
+
+    ctrl = make_controller("cascaded", p)
+    n_batch = int(round(batch_s / dt))
+    out["batched"] = {}
+    single = None
+    for b in batch_sizes:
+        run = closed_loop(p, ctrl, lambda s, b=b: BatchMujocoPlant(p, s.batch_size, nthread=min(nthread, b)),
+                          batch_s, batch=b)
+        (wall, cpu), (bare_wall, bare_cpu) = _median_times([run, bare_batch(p, b, n_batch, min(nthread, b))],
+                                                           repeats)
+        rtf = b * batch_s / wall
+        single = rtf if single is None and b == 1 else single
+        out["batched"][str(b)] = {
+            "realtime_factor": rtf, "bare_realtime_factor": b * batch_s / bare_wall,
+            "us_per_sim_step": wall / (n_batch * b) * 1e6,
+            "python_overhead_pct": 100.0 * (wall / bare_wall - 1.0),
+            "cpu_us_per_sim_step": cpu / (n_batch * b) * 1e6,
+            "python_overhead_cpu_pct": 100.0 * (cpu / bare_cpu - 1.0),
+            "python_share_pct": python_share(p, ctrl, b, batch_s, nthread, repeats),
+        }
+    for entry in out["batched"].values():
+        entry["throughput_over_single"] = entry["realtime_factor"] / single if single else float("nan")
+
+    def reduced(s):
+        return ReducedPlant(p, s.batch_size, operating_clamp_force_n=10e3)
+
+    wall, _ = _median_time(closed_loop(p, ctrl, reduced, loop_s), repeats)
+    out["reduced"] = {"controller": "cascaded", "realtime_factor": loop_s / wall, "us_per_step": wall / n_loop * 1e6}
+    out["output"] = startup_and_output(p, ctrl, 0.05 if quick else 5.0, repeats)
+    out["machine"]["load_average_end"] = os.getloadavg()[0]
+    return out
+
+
+def startup_and_output(p: BrakeParameters, controller, duration_s: float, repeats: int) -> dict:
+    """Start-up of the command line (``ewb-mj params --json`` in a fresh interpreter, s) and
+    the time-series writer's speed on a multibody run of ``duration_s`` (rows per second)."""
+    import subprocess
+    import sys
+
+    from ewb_mj.loop.runner import COLUMNS, batch_member, run_closed_loop
+    from ewb_mj.plants.multibody import MujocoPlant
+    from ewb_mj.studies.metrics import timeseries_csv
+
+    def start() -> None:
+        subprocess.run([sys.executable, "-m", "ewb_mj", "params", "--json"], check=True,
+                       stdout=subprocess.DEVNULL)
+
+    startup, _ = _median_time(start, repeats)
+    scenario = _scenario(p, duration_s, 1)
+    plant = MujocoPlant(p, 1, p.timestep_s, disc_mode=scenario.disc_mode)
+    series = batch_member(run_closed_loop(plant, controller, scenario), 0)
+    timeseries_csv({k: (v[:10] if getattr(v, "ndim", 0) else v) for k, v in series.items()}, COLUMNS)  # warm-up
+    wall, _ = _median_time(lambda: timeseries_csv(series, COLUMNS), repeats)
+    rows = len(series["t_s"])
+    return {"startup_s": startup, "csv_rows": rows, "csv_columns": len(COLUMNS), "csv_rows_per_s": rows / wall}
+
+
+def format_table(r: dict) -> str:
+    """The figures as a readable table."""
+    m = r["machine"]
+    lines = [f"ewb-mj bench ({'quick, ' if r['quick'] else ''}median of {r['repeats']}; {m['cpus']} CPUs, "
+             f"mujoco {m['mujoco']}, timestep {r['timestep_s']:g} s; load average {m['load_average_start']:.2f} "
+             f"at start, {m['load_average_end']:.2f} at end)", ""]
+    b = r["bare_physics"]
+    lines.append(f"bare physics: {b['us_per_step']:.2f} us per mj_step  ({b['realtime_factor']:.2f}x real time; "
+                 f"CPU {b['cpu_us_per_step']:.2f} us)")
+    lines += ["", "closed loop, one simulation (step scenario)",
+              f"  {'controller':22s} {'plant':8s} {'x real time':>11s} {'us/step':>9s} {'wall/bare':>10s} "
+              f"{'cpu us/step':>12s}"]
+    for name, entry in r["closed_loop"].items():
+        for kind, e in entry.items():
+            lines.append(f"  {name:22s} {kind:8s} {e['realtime_factor']:11.3f} {e['us_per_step']:9.1f} "
+                         f"{e['wall_over_bare']:10.2f} {e['cpu_us_per_step']:12.1f}")
+    lines += ["", f"batched (cascaded, {m['nthread']} threads): simulated s per wall s",
+              f"  {'batch':>6s} {'closed loop':>12s} {'bare':>9s} {'us/sim-step':>12s} {'python %':>9s} "
+              f"{'vs 1 sim':>9s} {'cpu us/sim-step':>16s} {'cpu python %':>13s} {'python share %':>15s}"]
+    for size, e in r["batched"].items():
+        lines.append(f"  {size:>6s} {e['realtime_factor']:12.3f} {e['bare_realtime_factor']:9.3f} "
+                     f"{e['us_per_sim_step']:12.2f} {e['python_overhead_pct']:9.1f} {e['throughput_over_single']:9.2f} "
+                     f"{e['cpu_us_per_sim_step']:16.2f} {e['python_overhead_cpu_pct']:13.1f} "
+                     f"{e['python_share_pct']:15.1f}")
+    red = r["reduced"]
+    lines += ["", f"reduced plant ({red['controller']}): {red['realtime_factor']:.3f}x real time, "
+                  f"{red['us_per_step']:.1f} us per step"]
+    o = r.get("output")
+    if o:
+        lines += [f"start-up (ewb-mj params --json): {o['startup_s']:.2f} s; timeseries.csv: "
+                  f"{o['csv_rows_per_s'] / 1e6:.2f} million rows of {o['csv_columns']} columns per s"]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,259 @@
+"""Metrics of a closed-loop run, computed from its recorded time series.
+
+Every function takes the series of *one* simulation (arrays of shape (T,),
+see :func:`ewb_mj.loop.runner.batch_member`), so the same code reads a run in
+memory and a ``timeseries.csv`` read back (:func:`read_timeseries_csv`).
+
+Definitions (all on the *true* clamp force against the *raw* demand):
+
+* ``rise_time_s``: 10 % to 90 % of the step, first crossings after the step;
+* ``t95_s``: time from the step to the first crossing of 95 % of the step;
+* ``overshoot_pct``: largest excursion beyond the final demand during the
+  hold, in % of the step height (0 when it never passes the demand);
+* ``steady_state_error_pct``: mean force over the last 20 % of the hold less
+  the demand, in % of the demand (signed);
+* ``hold_power_w``: mean electrical motor power ``u i`` over the last 20 % of
+  the hold (``hold_battery_power_w`` adds the quiescent current);
+* ``peak_battery_current_a``: largest battery current of the run;
+* ``ramp_rms_error_pct``: RMS of force minus demand over the ramp, in % of
+  the ramp's peak;
+* ``segments``: for every constant-demand interval, the mean error over its
+  last 20 % in % of the demand;
+* ``diagnosis_raised`` / ``diagnosis_time_s``: from the recorded flag.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ewb_mj.loop.scenarios import Scenario
+
+__all__ = [
+    "step_metrics",
+    "hold_power_w",
+    "ramp_rms_error",
+    "segment_errors",
+    "summarize",
+    "read_timeseries_csv",
+    "timeseries_csv",
+]
+
+
+def _first_crossing(t: np.ndarray, x: np.ndarray, level: float, rising: bool, t0: float) -> float:
+    mask = t >= t0
+    idx = np.flatnonzero(mask & ((x >= level) if rising else (x <= level)))
+    if idx.size == 0:
+        return math.nan
+    i = idx[0]
+    if i == 0 or not mask[i - 1]:
+        return float(t[i])
+    # Linear interpolation between the samples around the crossing.
+    x0, x1 = x[i - 1], x[i]
+    frac = 0.0 if x1 == x0 else (level - x0) / (x1 - x0)
+    return float(t[i - 1] + frac * (t[i] - t[i - 1]))
+
+
+def _tail(t: np.ndarray, start_s: float, end_s: float, fraction: float = 0.2) -> np.ndarray:
+    """Mask of the last ``fraction`` of ``[start_s, end_s]``."""
+    begin = end_s - fraction * (end_s - start_s)
+    return (t >= begin) & (t <= end_s + 1e-12)
+
+
+def step_metrics(t_s: np.ndarray, force_n: np.ndarray, step_time_s: float, from_n: float, to_n: float,
+                 hold_end_s: float) -> dict:
+    """Rise time (10-90 %), t95, overshoot and steady-state error of a step of the demand.
+
+    Parameters
+    ----------
+    t_s : time, s.
+    force_n : clamp force, N.
+    step_time_s : time of the demand's step, s.
+    from_n, to_n : demand before and after the step, N.
+    hold_end_s : end of the hold at ``to_n``, s.
+    """
+    height = to_n - from_n
+    rising = height > 0
+    t10 = _first_crossing(t_s, force_n, from_n + 0.1 * height, rising, step_time_s)
+    t90 = _first_crossing(t_s, force_n, from_n + 0.9 * height, rising, step_time_s)
+    t95 = _first_crossing(t_s, force_n, from_n + 0.95 * height, rising, step_time_s)
+    hold = (t_s >= step_time_s) & (t_s <= hold_end_s + 1e-12)
+    if rising:
+        excursion = np.max(force_n[hold]) - to_n if np.any(hold) else math.nan
+    else:
+        excursion = to_n - np.min(force_n[hold]) if np.any(hold) else math.nan
+    tail = _tail(t_s, step_time_s, hold_end_s)
+    final = float(np.mean(force_n[tail])) if np.any(tail) else math.nan
+    return {
+        "rise_time_s": t90 - t10,
+        "t95_s": t95 - step_time_s,
+        "overshoot_pct": max(0.0, 100.0 * excursion / abs(height)) if height else math.nan,
+        "steady_state_force_n": final,
+        "steady_state_error_pct": 100.0 * (final - to_n) / to_n if to_n else math.nan,
+    }
+
+
+def hold_power_w(t_s: np.ndarray, power_w: np.ndarray, start_s: float, end_s: float,
+                 fraction: float = 0.2) -> float:
+    """Mean of a power over the last ``fraction`` of a hold, W."""
+    tail = _tail(t_s, start_s, end_s, fraction)
+    return float(np.mean(power_w[tail])) if np.any(tail) else math.nan
+
+
+def ramp_rms_error(t_s: np.ndarray, demand_n: np.ndarray, force_n: np.ndarray, start_s: float,
+                   end_s: float) -> tuple[float, float]:
+    """RMS of ``force - demand`` over a ramp: (N, % of the ramp's peak demand)."""
+    window = (t_s >= start_s) & (t_s <= end_s)
+    if not np.any(window):
+        return math.nan, math.nan
+    rms = float(np.sqrt(np.mean((force_n[window] - demand_n[window]) ** 2)))
+    peak = float(np.max(np.abs(demand_n[window])))
+    return rms, 100.0 * rms / peak if peak else math.nan
+
+
+def segment_errors(t_s: np.ndarray, force_n: np.ndarray, scenario: Scenario, end_s: float) -> list[dict]:
+    """Mean error over the last 20 % of every constant, non-zero demand interval."""
+    out = []
+    for start, stop, value in scenario.demand_n.constant_segments(end_s):
+        if value <= 0:
+            continue
+        tail = _tail(t_s, start, stop)
+        if not np.any(tail):
+            continue
+        mean = float(np.mean(force_n[tail]))
+        out.append({"start_s": start, "end_s": stop, "demand_n": value, "mean_force_n": mean,
+                    "error_pct": 100.0 * (mean - value) / value})
+    return out
+
+
+def standstill_metrics(series: dict[str, np.ndarray], scenario: Scenario) -> dict:
+    """What the standstill scenarios are judged by (``park``, ``park-unpowered``, ``stop-and-hold``).
+
+    ``disc_rotation_from_1s_rad``: |disc angle at the end - at 1.0 s| (creep or slip
+    under the load); ``clamp_force_end_n``; ``park-unpowered``: ``clamp_force_at_power_cut_n``
+    (the last row before the cut); ``stop-and-hold``: ``stopped_at_s`` (the disc first below
+    1e-3 rad/s) and ``standstill_hold_power_w`` (mean motor electrical power over the hold).
+    """
+    from ewb_mj.loop.scenarios import HOLD_AFTER_STOP_S, T_POWER_CUT_S
+
+    t = np.asarray(series["t_s"], dtype=float)
+    angle = np.asarray(series["disc_angle_rad"], dtype=float)
+    force = np.asarray(series["clamp_force_n"], dtype=float)
+    out: dict = {"clamp_force_end_n": float(force[-1])}
+    i1 = int(np.searchsorted(t, 1.0))
+    out["disc_rotation_from_1s_rad"] = float(abs(angle[-1] - angle[i1])) if i1 < t.size else math.nan
+    if scenario.name == "park-unpowered":
+        cut = int(np.searchsorted(t, T_POWER_CUT_S)) - 1
+        out["clamp_force_at_power_cut_n"] = float(force[cut]) if 0 <= cut < t.size else math.nan
+    if scenario.name == "stop-and-hold":
+        speed = np.abs(np.asarray(series["disc_speed_rad_s"], dtype=float))
+        stopped = np.flatnonzero(speed < 1e-3)
+        out["stopped_at_s"] = float(t[stopped[0]]) if stopped.size else math.nan
+        start = t[-1] - HOLD_AFTER_STOP_S
+        out["standstill_hold_power_w"] = hold_power_w(t, np.asarray(series["motor_power_w"], dtype=float), start,
+                                                      float(t[-1]))
+    return out
+
+
+def summarize(series: dict[str, np.ndarray], scenario: Scenario, supply_voltage_v: float = 12.0) -> dict:
+    """All metrics of one simulation's series (shape (T,) each) for its scenario."""
+    t = np.asarray(series["t_s"], dtype=float)
+    force = np.asarray(series["clamp_force_n"], dtype=float)
+    demand = np.asarray(series["demand_n"], dtype=float)
+    end = float(t[-1]) if t.size else 0.0
+    out: dict = {"scenario": scenario.name, "duration_s": end}
+    if scenario.step_time_s is not None:
+        hold_end = min(scenario.hold_window_s[1], end) if scenario.hold_window_s else end
+        out.update(step_metrics(t, force, scenario.step_time_s, scenario.step_from_n, scenario.step_to_n, hold_end))
+    else:
+        out.update({"rise_time_s": math.nan, "t95_s": math.nan, "overshoot_pct": math.nan,
+                    "steady_state_force_n": math.nan, "steady_state_error_pct": math.nan})
+    battery = np.asarray(series["battery_current_a"], dtype=float)
+    out["peak_battery_current_a"] = float(np.max(battery)) if battery.size else math.nan
+    out["min_battery_current_a"] = float(np.min(battery)) if battery.size else math.nan
+    out["peak_motor_current_a"] = float(np.max(np.abs(series["motor_current_a"]))) if battery.size else math.nan
+    if scenario.hold_window_s is not None:
+        start, stop = scenario.hold_window_s[0], min(scenario.hold_window_s[1], end)
+        out["hold_power_w"] = hold_power_w(t, np.asarray(series["motor_power_w"], dtype=float), start, stop)
+        out["hold_battery_power_w"] = hold_power_w(t, battery * supply_voltage_v, start, stop)
+        tail = _tail(t, start, stop)
+        out["hold_force_n"] = float(np.mean(force[tail])) if np.any(tail) else math.nan
+    else:
+        out["hold_power_w"] = math.nan
+        out["hold_battery_power_w"] = math.nan
+    if scenario.ramp_window_s is not None:
+        rms, pct = ramp_rms_error(t, demand, force, *scenario.ramp_window_s)
+        out["ramp_rms_error_n"] = rms
+        out["ramp_rms_error_pct"] = pct
+    out["segments"] = segment_errors(t, force, scenario, end)
+    if scenario.needs_standstill_friction and t.size:
+        out.update(standstill_metrics(series, scenario))
+    flag = np.asarray(series["diagnosis_flag"]).astype(bool)
+    out["diagnosis_raised"] = bool(np.any(flag))
+    out["diagnosis_time_s"] = float(t[np.argmax(flag)]) if np.any(flag) else math.nan
+    if scenario.faults:
+        out["fault_time_s"] = scenario.faults[0].time_s
+        out["diagnosis_latency_s"] = out["diagnosis_time_s"] - scenario.faults[0].time_s
+    # The brake's state at the end (stability checks).
+    last = t >= end - 0.05
+    out["final_force_n"] = float(np.mean(force[last])) if np.any(last) else math.nan
+    out["final_demand_n"] = float(demand[-1]) if demand.size else math.nan
+    out["final_force_ptp_n"] = float(np.ptp(force[last])) if np.any(last) else math.nan
+    out["final_motor_speed_rms_rad_s"] = float(np.sqrt(np.mean(np.asarray(series["motor_speed_rad_s"])[last] ** 2)))
+    out["final_wedge_position_m"] = float(np.mean(np.asarray(series["wedge_position_m"])[last]))
+    out["final_disc_speed_rad_s"] = float(np.asarray(series["disc_speed_rad_s"])[-1])
+    out["mu_final"] = float(np.asarray(series["mu"])[-1])
+    return out
+
+
+def timeseries_csv(series: dict[str, np.ndarray], columns: tuple[str, ...]) -> str:
+    """One simulation's series as CSV text: floats in their shortest exact form (they read
+    back to the same doubles), 0/1 for the flags.
+
+    Written by pyarrow's C++ CSV writer, in row blocks on every core (it releases the GIL):
+    about 0.8 million rows of 22 columns per second on this 2-core machine, against 65
+    thousand for Python string joins (``ewb-mj bench`` measures it).
+    """
+    import io
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+
+    arrays = []
+    for name in columns:
+        value = np.asarray(series[name])
+        arrays.append(pa.array(value.astype(np.int8) if value.dtype == bool else value.astype(np.float64)))
+    table = pa.Table.from_arrays(arrays, names=list(columns))
+
+    def block(args: tuple[int, int, bool]) -> bytes:
+        start, stop, header = args
+        buffer = io.BytesIO()
+        options = pa_csv.WriteOptions(include_header=header, quoting_style="none", quoting_header="none")
+        pa_csv.write_csv(table.slice(start, stop - start), buffer, options)
+        return buffer.getvalue()
+
+    rows = table.num_rows
+    parts = max(1, min(os.cpu_count() or 1, rows // 20_000))
+    edges = np.linspace(0, rows, parts + 1).astype(int)
+    jobs = [(int(a), int(b), i == 0) for i, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True))]
+    if parts == 1:
+        return block(jobs[0]).decode("ascii")
+    with ThreadPoolExecutor(parts) as pool:
+        return b"".join(pool.map(block, jobs)).decode("ascii")
+
+
+def read_timeseries_csv(path: Path) -> dict[str, np.ndarray]:
+    """Read a ``timeseries.csv`` written by ``ewb-mj simulate`` into arrays of shape (T,)."""
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        rows = np.array([[float(v) for v in row] for row in reader])
+    out = {name: rows[:, i] if rows.size else np.zeros(0) for i, name in enumerate(header)}
+    if "diagnosis_flag" in out:
+        out["diagnosis_flag"] = out["diagnosis_flag"] > 0.5
+    return out
