@@ -43,12 +43,14 @@ __all__ = ["native_eligible", "run_native"]
 
 def native_eligible(plant, controller, scenario, *, on_sample=None) -> bool:
     """Whether :func:`run_native` can run this closed loop (else the Python loop does): one
-    :class:`~ewb_mj.plants.multibody.MujocoPlant` simulation, a controller with ``native_parts``,
-    no faults and no fail-safe in the scenario, healthy sensors, no ``on_sample`` hook."""
+    :class:`~ewb_mj.plants.multibody.MujocoPlant` simulation stepping the compiled ``mj_step``
+    (not a user's model file), a controller with ``native_parts``, no faults and no fail-safe
+    in the scenario, healthy sensors, no ``on_sample`` hook."""
     from ewb_mj.plants.multibody import MujocoPlant
 
-    return (type(plant) is MujocoPlant and plant.batch_size == 1 and controller.native_parts() is not None
-            and not scenario.faults and not scenario.fail_safe and on_sample is None and plant.sensors.healthy
+    return (type(plant) is MujocoPlant and plant.batch_size == 1 and not plant.bindings_step
+            and controller.native_parts() is not None and not scenario.faults and not scenario.fail_safe
+            and on_sample is None and plant.sensors.healthy
             and bool(np.all(plant.available_voltage_v == plant.params.supply_voltage_v)))
 
 

@@ -14,6 +14,7 @@ package itself loads, so the compiled loop steps the very
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import NamedTuple
 
@@ -23,29 +24,47 @@ import numpy as np
 from llvmlite import binding as llvm
 from numba.core import types
 
-__all__ = ["MJ_STEP", "PlantIndex", "PlantConfig", "CaliperViews", "PadState", "caliper_views", "plant_index",
+__all__ = ["MJ_STEP", "SEAM_PROBLEM", "seam_problem", "PlantIndex", "PlantConfig", "CaliperViews", "PadState",
+           "caliper_views", "plant_index",
            "plant_config", "batch_config", "advance_caliper", "friction_laws", "batch_friction_laws", "screw_band",
            "pad_friction_forces_n", "pad_friction_torque_nm"]
 
 
-def _load_mj_step():
-    """``mj_step(const mjModel*, mjData*)`` of the library the bindings use, for compiled code.
+def seam_problem(module=mujoco) -> str | None:
+    """What stops the compiled kernels from stepping MuJoCo directly, or None.
 
-    The library is made known to LLVM by name and ``mj_step`` declared as an
-    external symbol (addresses as 64-bit integers), so the kernels that call it
-    can be cached on disk.
+    The kernels call ``mj_step`` of the ``libmujoco`` shared library the bindings load,
+    on the ``mjModel`` / ``mjData`` the bindings hold (their private ``_address``). Both
+    are checked here: a MuJoCo whose bindings change them makes the multibody plant step
+    through the bindings instead (:data:`SEAM_PROBLEM`; same physics, slower).
     """
-    folder = Path(mujoco.__file__).parent
+    for cls in ("MjModel", "MjData"):
+        if not hasattr(getattr(module, cls, None), "_address"):
+            return f"mujoco.{cls} has no _address"
+    folder = Path(module.__file__).parent
     candidates = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib")) \
         + sorted(folder.glob("mujoco*.dll"))
     if not candidates:
-        raise ImportError(f"no libmujoco shared library in {folder}")
-    llvm.load_library_permanently(str(candidates[0]))
-    return types.ExternalFunction("mj_step", types.void(types.int64, types.int64))
+        return f"no libmujoco shared library in {folder}"
+    try:
+        llvm.load_library_permanently(str(candidates[0]))
+    except RuntimeError as exc:
+        return f"cannot load {candidates[0].name} ({exc})"
+    if not llvm.address_of_symbol("mj_step"):
+        return f"{candidates[0].name} has no mj_step"
+    return None
 
 
-#: ``mj_step`` for compiled code: ``MJ_STEP(model._address, data._address)``.
-MJ_STEP = _load_mj_step()
+#: Why the kernels cannot step MuJoCo directly (None: they can).
+SEAM_PROBLEM = seam_problem()
+if SEAM_PROBLEM is not None:  # one line, once per process
+    sys.stderr.write(f"ewb-mj: warning: {SEAM_PROBLEM}; the multibody plant steps MuJoCo through its Python "
+                     "bindings (same physics, slower)\n")
+#: ``mj_step`` for compiled code: ``MJ_STEP(model._address, data._address)`` (the library is
+#: made known to LLVM by name and the symbol declared external, so the kernels that call it
+#: can be cached on disk).
+MJ_STEP = types.ExternalFunction("mj_step", types.void(types.int64, types.int64))
+
 
 class PlantIndex(NamedTuple):
     """Addresses in a compiled caliper model that the plant's kernels read and write."""
@@ -89,8 +108,11 @@ class PadState(NamedTuple):
 
 
 def caliper_views(model: mujoco.MjModel, data: mujoco.MjData) -> CaliperViews:
-    """The :class:`CaliperViews` of one simulation (the bindings' ``_address`` of each struct)."""
-    return CaliperViews(model._address, data._address, data.ctrl, data.sensordata, data.ten_velocity,
+    """The :class:`CaliperViews` of one simulation (the bindings' ``_address`` of each struct;
+    0 where the seam is not there, :data:`SEAM_PROBLEM`)."""
+    direct = SEAM_PROBLEM is None
+    return CaliperViews(model._address if direct else 0, data._address if direct else 0, data.ctrl,
+                        data.sensordata, data.ten_velocity,
                         data.ten_length, model.tendon_frictionloss, model.dof_frictionloss, model.tendon_stiffness,
                         model.tendon_damping, model.tendon_lengthspring)
 

@@ -38,9 +38,11 @@ from ewb_mj.model.params import BrakeParameters
 from ewb_mj.plants.divergence import CHECK_INTERVAL_S, FORCE_LIMIT_FACTOR, PENETRATION_LIMIT_M, SimulationDiverged
 from ewb_mj.plants.interface import BrakePlant, Measurement
 from ewb_mj.plants.kernels import (
+    SEAM_PROBLEM,
     PadState,
     advance_caliper,
     caliper_views,
+    friction_laws,
     pad_friction_forces_n,
     pad_friction_torque_nm,
     plant_config,
@@ -108,6 +110,13 @@ def compile_model(p: BrakeParameters, disc_mode: str = "bench", model_path: str 
             getattr(model, kind)(name)
         except KeyError:
             raise ModelFileError(f"{path}: not an ewb caliper model (no {kind} {name!r})") from None
+    data = mujoco.MjData(model)
+    try:  # the released brake must at least evaluate (an arena too small fails here already)
+        mujoco.mj_resetDataKeyframe(model, data, model.keyframe("released").id)
+        mujoco.mj_forward(model, data)
+    except mujoco.FatalError as exc:
+        first = " ".join(str(exc).split())[:200]
+        raise ModelFileError(f"{path}: model does not run at its released keyframe ({first})") from None
     return model
 
 
@@ -123,12 +132,22 @@ class MujocoPlant(BrakePlant):
         disc speed) or ``"free"`` (the disc turns with the rig inertia and is
         braked to a stop).
     seed : sensor noise seed.
-    model_path : an MJCF file to simulate instead of the model built from ``params``.
+    model_path : an MJCF file to simulate instead of the model built from ``params``. A
+        user's file steps through the bindings (:attr:`bindings_step`), where an ``mju_error``
+        (e.g. an arena too small for the contacts) is a Python exception: the run stops as
+        diverged (exit 3, with the partial series) instead of the process ending.
+    bindings_step : step MuJoCo through its Python bindings (``mujoco.mj_step``) instead of
+        the compiled ``mj_step`` (None: for a ``model_path``, or where the compiled seam is
+        not there, :data:`ewb_mj.plants.kernels.SEAM_PROBLEM`). Same physics, bit for bit.
     """
 
     def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
-                 disc_mode: str = "bench", seed: int | None = 0, model_path: str | Path | None = None) -> None:
+                 disc_mode: str = "bench", seed: int | None = 0, model_path: str | Path | None = None,
+                 bindings_step: bool | None = None) -> None:
         super().__init__(params, batch_size, control_period_s, seed)
+        #: Whether MuJoCo is stepped through the bindings (no compiled mj_step, no compiled loop).
+        self.bindings_step = bool(model_path is not None or SEAM_PROBLEM is not None) if bindings_step is None \
+            else bool(bindings_step or SEAM_PROBLEM is not None)
         if disc_mode not in DISC_MODES:
             raise ValueError(f"disc_mode: must be one of {', '.join(DISC_MODES)}, got {disc_mode!r}")
         self.has_standstill_friction = True
@@ -228,12 +247,30 @@ class MujocoPlant(BrakePlant):
         # The per-step work is compiled (ewb_mj.plants.kernels.advance_caliper): the lagged
         # normal forces, the pads' and the screw's dry-friction bounds, mj_step.
         for b, views in enumerate(self._views):
-            advance_caliper(views, self.pad_state(b), self._index, self._config, float(motor_voltage_v[b]),
-                            float(self.friction_coefficient[b]))
+            if self.bindings_step:
+                self._advance_through_bindings(b, float(motor_voltage_v[b]))
+            else:
+                advance_caliper(views, self.pad_state(b), self._index, self._config, float(motor_voltage_v[b]),
+                                float(self.friction_coefficient[b]))
             d = self.data[b]
             self.pad_normal_n[b] = (d.sensordata[self._touch[0]], d.sensordata[self._touch[1]])
         self._steps += 1
         self._check_divergence(full=self._steps % self._check_every == 0)
+
+    def _advance_through_bindings(self, b: int, motor_voltage_v: float) -> None:
+        """:func:`~ewb_mj.plants.kernels.advance_caliper` with ``mujoco.mj_step`` of the bindings:
+        the same friction kernel, and an ``mju_error`` raised as :class:`SimulationDiverged`."""
+        views, pads, mu = self._views[b], self.pad_state(b), float(self.friction_coefficient[b])
+        model, data = self.models[b], self.data[b]
+        views.ctrl[self._index.motor_actuator] = motor_voltage_v
+        for _ in range(self._index.substeps):
+            friction_laws(views, pads, self._index, self._config, mu)
+            try:
+                mujoco.mj_step(model, data)
+            except mujoco.FatalError as exc:
+                what = f"MuJoCo error ({(str(exc).splitlines() or ['?'])[0][:160]})"
+                self._steps += 1  # the step that failed
+                raise self._diverged(b, what, "the model's sizes or settings (e.g. <size memory=...>)") from None
 
     def pad_state(self, b: int) -> PadState:
         """Simulation ``b``'s friction state for the kernels (views of the plant's arrays)."""
