@@ -16,11 +16,13 @@ Python loop (:func:`ewb_mj.loop.runner.run_closed_loop`) alike.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple
 
 import numba
 import numpy as np
+from numba.extending import overload
 
 from ewb_mj.controllers.hold import HoldConfig, HoldState, standstill_hold
 from ewb_mj.model.params import caliper_spring_force_n
@@ -32,10 +34,17 @@ from ewb_mj.plants.kernels import (
     advance_caliper,
     pad_friction_torque_nm,
 )
+from ewb_mj.plants.reduced import (
+    free_disc_speed_rad_s,
+    reduced_advance,
+    reduced_brake_torque_nm,
+    reduced_clamp_force_n,
+)
 from ewb_mj.plants.sensors import SensorConfig, sensor_readings
 
 __all__ = ["RecordedRow", "COLUMNS", "write_row", "LoopIndex", "CaliperLaw", "PowerConfig", "ClosedLoopRun",
-           "NativeParts", "measurement_arrays", "run_steps", "DIVERGED"]
+           "MultibodyRun", "ReducedRun", "FaultSchedule", "PlantSignals", "NativeParts", "measurement_arrays",
+           "run_steps", "DIVERGED"]
 
 
 class RecordedRow(NamedTuple):
@@ -76,9 +85,8 @@ COLUMNS: tuple[str, ...] = ("t_s", *RecordedRow._fields)
 @numba.njit(cache=True, inline="always")
 def write_row(record, row, values):  # pragma: no cover
     """Write a :class:`RecordedRow` of floats into ``record[row]`` (columns in field order)."""
-    r = record[row]
     for j in range(len(values)):
-        r[j] = values[j]
+        record[row, j] = values[j]
 
 
 class LoopIndex(NamedTuple):
@@ -109,26 +117,16 @@ class PowerConfig(NamedTuple):
     quiescent_current_a: float
 
 
-class ClosedLoopRun(NamedTuple):
-    """Everything :func:`run_steps` reads and writes besides the controller's own arrays.
+class MultibodyRun(NamedTuple):
+    """The multibody plant's part of a compiled run (one MuJoCo simulation's views and state)."""
 
-    Schedules have one entry per control period of the run; state arrays are updated in place.
-    """
-
-    control_period_s: float
-    trajectory_n: np.ndarray  # (1,) the controller's trajectory, N
-    diagnosis_flag: np.ndarray  # (1,) bool, the controller's diagnosis
-    demand_n: np.ndarray  # clamp-force demand per step, N
-    mu_steps: np.ndarray  # kinetic friction coefficient per step
     disc_steps: np.ndarray  # bench drum's speed demand per step, rad/s
     disc_actuator: int  # the drum's actuator id; < 0: a free disc
-    load_steps: np.ndarray  # external torque on the disc per step, N m
     views: CaliperViews
     pads: PadState
     pad_normal_n: np.ndarray  # (2,) the pads' normal forces after the step, N
     index: PlantIndex
     config: PlantConfig
-    voltage_limit_v: float
     qpos: np.ndarray
     qvel: np.ndarray
     act: np.ndarray
@@ -139,6 +137,70 @@ class ClosedLoopRun(NamedTuple):
     warnings_seen: int  # their sum before the run's block
     state_index: LoopIndex
     caliper: CaliperLaw
+
+
+class ReducedRun(NamedTuple):
+    """The reduced plant's part of a compiled run: its state and the discrete model of every
+    region the run can visit (region ``(mu index * 3 + rotation + 1) * 2 + flank``, rotation
+    the sign of the disc speed, flank 0 forward (``x_W >= 0``), 1 backward)."""
+
+    x: np.ndarray  # (5,) the state, updated
+    scratch: np.ndarray  # (5,)
+    disc: np.ndarray  # (2,) disc speed, rad/s, and angle, rad, updated
+    dt_s: float
+    disc_steps: np.ndarray  # bench drum's speed per step, rad/s
+    bench: bool  # the bench holds the disc speed (else a free rig)
+    free_disc_inertia_kg_m2: float
+    effective_radius_m: float
+    mu_index_steps: np.ndarray  # int per step: the index of the step's mu in the region tables
+    region_ad: np.ndarray  # (regions, 5, 5)
+    region_bd: np.ndarray  # (regions, 5)
+    region_ed: np.ndarray  # (regions, 5)
+    region_c0: np.ndarray  # (regions, 5) the clamp-force row of C
+    region_f0: np.ndarray  # (regions,)
+    check_every: int  # steps between the non-finite state checks
+
+
+class FaultSchedule(NamedTuple):
+    """The scenario's faults, step by step (:mod:`ewb_mj.loop.faults` says what each does)."""
+
+    voltage_limit_steps: np.ndarray  # V the bridge can apply (U_bat; the backup or 0 after a power loss)
+    fail_safe_steps: np.ndarray  # bool: the fail-safe release drives the bridge
+    fail_safe_gain_v_per_rad: float
+    fail_safe_voltage_v: float
+    force_stuck_steps: np.ndarray  # bool: the force reading is frozen
+    angle_frozen_steps: np.ndarray  # bool: the encoder reading is frozen
+    noise_scale_steps: np.ndarray  # factor on the force sensor's noise
+    latch: np.ndarray  # (2,) the frozen force reading, N, and encoder reading, rad
+
+
+class PlantSignals(NamedTuple):
+    """The true signals of a plant after a step (what is recorded; the sensors read some)."""
+
+    clamp_force_n: float
+    motor_angle_rad: float
+    motor_speed_rad_s: float
+    motor_current_a: float
+    wedge_position_m: float
+    brake_torque_nm: float
+    disc_speed_rad_s: float
+    disc_angle_rad: float
+
+
+class ClosedLoopRun(NamedTuple):
+    """Everything :func:`run_steps` reads and writes besides the controller's own arrays.
+
+    Schedules have one entry per control period of the run; state arrays are updated in place.
+    ``plant``: :class:`MultibodyRun` or :class:`ReducedRun` (compiled separately for each).
+    """
+
+    control_period_s: float
+    trajectory_n: np.ndarray  # (1,) the controller's trajectory, N
+    diagnosis_flag: np.ndarray  # (1,) bool, the controller's diagnosis
+    demand_n: np.ndarray  # clamp-force demand per step, N
+    mu_steps: np.ndarray  # kinetic friction coefficient per step
+    load_steps: np.ndarray  # external torque on the disc per step, N m
+    faults: FaultSchedule
     noise: np.ndarray  # (steps, 2, 1) standard normal draws (force, current)
     sensor_config: SensorConfig
     reading: np.ndarray  # (4, 1) the last measurement (force, angle, current, direction), updated
@@ -148,6 +210,7 @@ class ClosedLoopRun(NamedTuple):
     power: PowerConfig
     hold_state: HoldState
     hold_config: HoldConfig
+    plant: MultibodyRun | ReducedRun
 
 
 class NativeParts(NamedTuple):
@@ -186,64 +249,180 @@ _caliper_spring_force_n = numba.njit(cache=True, inline="always")(caliper_spring
 DIVERGED = 1
 
 
+# --- the plants' steps, chosen by the type of the run's plant part (compile time) ----------
+def prepare_plant(plant, k, load_torque_nm):  # pragma: no cover - compiled only (see the overload)
+    """Before step ``k``'s controller sample: the bench drum's demand and the load torque."""
+    raise NotImplementedError
+
+
+def advance_plant(plant, k, motor_voltage_v, mu):  # pragma: no cover - compiled only
+    """Step ``k``: one control period of the plant at a voltage and a mu; returns 0, or :data:`DIVERGED`."""
+    raise NotImplementedError
+
+
+def plant_signals(plant, k, mu):  # pragma: no cover - compiled only
+    """The :class:`PlantSignals` after the step."""
+    raise NotImplementedError
+
+
+def _is(numba_type, cls) -> bool:
+    return getattr(numba_type, "instance_class", None) is cls
+
+
+@overload(prepare_plant, inline="always")
+def _prepare_plant(plant, k, load_torque_nm):
+    if _is(plant, MultibodyRun):
+        def impl(plant, k, load_torque_nm):  # pragma: no cover
+            if plant.disc_actuator >= 0:
+                plant.views.ctrl[plant.disc_actuator] = plant.disc_steps[k]
+            plant.qfrc_applied[plant.state_index.disc_v] = load_torque_nm
+        return impl
+    if _is(plant, ReducedRun):
+        def impl(plant, k, load_torque_nm):  # pragma: no cover
+            if plant.bench:
+                plant.disc[0] = plant.disc_steps[k]
+        return impl
+    return None
+
+
+@numba.njit(cache=True, inline="always")
+def _region(plant, mu_index):  # pragma: no cover
+    """The reduced plant's region now (mu, the disc's rotation, the flank of ``x_W``)."""
+    rotation = int(np.sign(plant.disc[0]))
+    flank = 0 if plant.x[0] >= 0.0 else 1
+    return (mu_index * 3 + rotation + 1) * 2 + flank
+
+
+@overload(advance_plant, inline="always")
+def _advance_plant(plant, k, motor_voltage_v, mu):
+    if _is(plant, MultibodyRun):
+        def impl(plant, k, motor_voltage_v, mu):  # pragma: no cover
+            advance_caliper(plant.views, plant.pads, plant.index, plant.config, motor_voltage_v, mu)
+            plant.pad_normal_n[0] = plant.views.sensordata[plant.index.touch_inner]
+            plant.pad_normal_n[1] = plant.views.sensordata[plant.index.touch_outer]
+            # MuJoCo resets the data on a bad acceleration and only counts a warning.
+            if np.sum(plant.warning_number) != plant.warnings_seen:
+                return DIVERGED
+            if not (np.all(np.isfinite(plant.qpos)) and np.all(np.isfinite(plant.qvel))
+                    and np.all(np.isfinite(plant.act))):
+                return DIVERGED
+            return 0
+        return impl
+    if _is(plant, ReducedRun):
+        def impl(plant, k, motor_voltage_v, mu):  # pragma: no cover
+            m = plant.mu_index_steps[k]
+            r = _region(plant, m)
+            x, disc, dt = plant.x, plant.disc, plant.dt_s
+            reduced_advance(x, plant.region_ad[r], plant.region_bd[r], plant.region_ed[r], motor_voltage_v,
+                            plant.scratch)
+            disc[1] = disc[1] + disc[0] * dt
+            if not plant.bench:
+                r = _region(plant, m)
+                force = reduced_clamp_force_n(x, plant.region_c0[r], plant.region_f0[r])
+                torque = reduced_brake_torque_nm(mu, force, plant.effective_radius_m, disc[0])
+                disc[0] = free_disc_speed_rad_s(disc[0], torque, plant.free_disc_inertia_kg_m2, dt)
+            if (k + 1) % plant.check_every == 0:
+                for j in range(x.shape[0]):
+                    if not math.isfinite(x[j]):
+                        return DIVERGED
+            return 0
+        return impl
+    return None
+
+
+@overload(plant_signals, inline="always")
+def _plant_signals(plant, k, mu):
+    if _is(plant, MultibodyRun):
+        def impl(plant, k, mu):  # pragma: no cover
+            si, c, qpos, qvel = plant.state_index, plant.caliper, plant.qpos, plant.qvel
+            return PlantSignals(
+                clamp_force_n=_caliper_spring_force_n(qpos[si.bridge_q], c.nonlinear, c.stiffness_n_per_m,
+                                                      c.k1_n_per_m, c.k3_n_per_m3),
+                motor_angle_rad=qpos[si.spindle_q], motor_speed_rad_s=qvel[si.spindle_v],
+                motor_current_a=plant.act[0], wedge_position_m=qpos[si.wedge_q],
+                brake_torque_nm=pad_friction_torque_nm(plant.qfrc_constraint, plant.qfrc_passive, plant.index),
+                disc_speed_rad_s=qvel[si.disc_v], disc_angle_rad=qpos[si.disc_q])
+        return impl
+    if _is(plant, ReducedRun):
+        def impl(plant, k, mu):  # pragma: no cover
+            x, disc = plant.x, plant.disc
+            r = _region(plant, plant.mu_index_steps[k])
+            force = reduced_clamp_force_n(x, plant.region_c0[r], plant.region_f0[r])
+            return PlantSignals(
+                clamp_force_n=force, motor_angle_rad=x[2], motor_speed_rad_s=x[3], motor_current_a=x[4],
+                wedge_position_m=x[0],
+                brake_torque_nm=reduced_brake_torque_nm(mu, force, plant.effective_radius_m, disc[0]),
+                disc_speed_rad_s=disc[0], disc_angle_rad=disc[1])
+        return impl
+    return None
+
+
 @numba.njit(inline="always")
 def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
     """Closed-loop steps ``k0 .. k0 + n - 1`` of one simulation with the controller's base
     sample ``controller_step`` (see :class:`NativeParts`); ``run``: :class:`ClosedLoopRun`.
 
-    Returns ``(steps done, next row, status, last voltage)``; status :data:`DIVERGED`:
-    diverged in the last step done.
+    Per step: the plant's schedules (:func:`prepare_plant`), the controller's sample on the
+    last measurement, the standstill hold, the fail-safe release after a power loss, the
+    bridge's voltage limit, the plant's period (:func:`advance_plant`), the sensors (with the
+    faults' frozen readings and noise) and, every ``record_every`` steps, a
+    :class:`RecordedRow`. Returns ``(steps done, next row, status, last voltage)``; status
+    :data:`DIVERGED`: diverged in the last step done.
     """
-    si, reading = run.state_index, run.reading
+    reading, faults, plant = run.reading, run.faults, run.plant
     force_r, angle_r, current_r, direction_r = reading[0, 0:1], reading[1, 0:1], reading[2, 0:1], reading[3, 0:1]
     voltage = np.zeros(1)
     current_demand = np.zeros(1)
     demand = np.zeros(1)
     true_force, true_angle, true_current, true_disc = np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)
-    qpos, qvel, act = run.qpos, run.qvel, run.act
     row = run.row0
     u = 0.0
     for i in range(n):
         k = k0 + i
         demand[0] = run.demand_n[k]
         mu = run.mu_steps[k]
-        if run.disc_actuator >= 0:
-            run.views.ctrl[run.disc_actuator] = run.disc_steps[k]
-        run.qfrc_applied[si.disc_v] = run.load_steps[k]
+        prepare_plant(plant, k, run.load_steps[k])
+        # A fault that starts now freezes the reading the controller is about to see.
+        if faults.force_stuck_steps[k] and (k == 0 or not faults.force_stuck_steps[k - 1]):
+            faults.latch[0] = force_r[0]
+        if faults.angle_frozen_steps[k] and (k == 0 or not faults.angle_frozen_steps[k - 1]):
+            faults.latch[1] = angle_r[0]
         controller_step(k, k * run.control_period_s, arrays, demand, force_r, angle_r, current_r, direction_r,
                         voltage, current_demand)
         standstill_hold(run.hold_state, run.hold_config, demand, force_r, direction_r, voltage)
-        u = min(max(voltage[0], -run.voltage_limit_v), run.voltage_limit_v)
-        advance_caliper(run.views, run.pads, run.index, run.config, u, mu)
-        run.pad_normal_n[0] = run.views.sensordata[run.index.touch_inner]
-        run.pad_normal_n[1] = run.views.sensordata[run.index.touch_outer]
-        # MuJoCo resets the data on a bad acceleration and only counts a warning.
-        if np.sum(run.warning_number) != run.warnings_seen:
-            return i + 1, row, DIVERGED, u
-        if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel)) and np.all(np.isfinite(act))):
-            return i + 1, row, DIVERGED, u
-        c = run.caliper
-        true_force[0] = _caliper_spring_force_n(qpos[si.bridge_q], c.nonlinear, c.stiffness_n_per_m, c.k1_n_per_m,
-                                                c.k3_n_per_m3)
-        true_angle[0] = qpos[si.spindle_q]
-        true_current[0] = act[0]
-        true_disc[0] = qvel[si.disc_v]
-        sensor_readings(true_force, true_angle, true_current, true_disc, run.noise[i, 0], run.noise[i, 1], 1.0,
-                        run.sensor_config, force_r, angle_r, current_r, direction_r)
+        u = voltage[0]
+        if faults.fail_safe_steps[k]:
+            backup = faults.fail_safe_voltage_v
+            u = min(max(-faults.fail_safe_gain_v_per_rad * angle_r[0], -backup), backup)
+        limit = faults.voltage_limit_steps[k]
+        u = min(max(u, -limit), limit)
+        status = advance_plant(plant, k, u, mu)
+        if status != 0:
+            return i + 1, row, status, u
+        s = plant_signals(plant, k, mu)
+        true_force[0] = s.clamp_force_n
+        true_angle[0] = s.motor_angle_rad
+        true_current[0] = s.motor_current_a
+        true_disc[0] = s.disc_speed_rad_s
+        sensor_readings(true_force, true_angle, true_current, true_disc, run.noise[i, 0], run.noise[i, 1],
+                        faults.noise_scale_steps[k], run.sensor_config, force_r, angle_r, current_r, direction_r)
+        if faults.force_stuck_steps[k]:
+            force_r[0] = faults.latch[0]
+        if faults.angle_frozen_steps[k]:
+            angle_r[0] = faults.latch[1]
         if (k + 1) % run.record_every == 0 and row < run.record.shape[0]:
-            power = u * act[0]
+            power = u * s.motor_current_a
             flag = 1.0 if run.diagnosis_flag[0] else 0.0
             holding = 1.0 if run.hold_state.holding[0] else 0.0
             write_row(run.record, row, RecordedRow(
-                demand_n=demand[0], trajectory_n=run.trajectory_n[0], clamp_force_n=true_force[0],
-                clamp_force_measured_n=force_r[0], motor_angle_rad=qpos[si.spindle_q],
-                motor_angle_measured_rad=angle_r[0], motor_speed_rad_s=qvel[si.spindle_v], motor_current_a=act[0],
-                motor_current_demand_a=current_demand[0], motor_voltage_v=u, motor_power_w=power,
+                demand_n=demand[0], trajectory_n=run.trajectory_n[0], clamp_force_n=s.clamp_force_n,
+                clamp_force_measured_n=force_r[0], motor_angle_rad=s.motor_angle_rad,
+                motor_angle_measured_rad=angle_r[0], motor_speed_rad_s=s.motor_speed_rad_s,
+                motor_current_a=s.motor_current_a, motor_current_demand_a=current_demand[0], motor_voltage_v=u,
+                motor_power_w=power,
                 battery_current_a=power / run.power.supply_voltage_v + run.power.quiescent_current_a,
-                wedge_position_m=qpos[si.wedge_q],
-                brake_torque_nm=pad_friction_torque_nm(run.qfrc_constraint, run.qfrc_passive, run.index), mu=mu,
-                disc_speed_rad_s=qvel[si.disc_v], wheel_direction=direction_r[0],
-                diagnosis_flag=flag, disc_angle_rad=qpos[si.disc_q],
-                load_torque_nm=run.load_steps[k], standstill_hold=holding))
+                wedge_position_m=s.wedge_position_m, brake_torque_nm=s.brake_torque_nm, mu=mu,
+                disc_speed_rad_s=s.disc_speed_rad_s, wheel_direction=direction_r[0], diagnosis_flag=flag,
+                disc_angle_rad=s.disc_angle_rad, load_torque_nm=run.load_steps[k], standstill_hold=holding))
             row += 1
     return n, row, 0, u

@@ -95,7 +95,7 @@ class HoldOptions:
             raise ValueError("hold: the exit tolerance must not be narrower than the enter tolerance")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def standstill_hold(state, config, demand_n, force_n, wheel_direction, voltage_v):  # pragma: no cover
     """One sample of the hold for a batch: update ``state`` (:class:`HoldState`) from the
     demand, the force reading and the wheel direction, and set ``voltage_v`` to 0 where it

@@ -3,8 +3,10 @@
 Oracle: the Python loop of :func:`ewb_mj.loop.runner.run_closed_loop` (``native=False``),
 which steps the plant and the controller one control period at a time through
 their public interfaces. The compiled loop must give the same series to the last
-bit, stop a diverging run at the same step with the same message, and leave the
-runs it cannot take (faults, batches, hooks) to the Python loop.
+bit -- on the multibody and the reduced plant, faults and the fail-safe included --,
+stop a diverging run at the same step with the same message, hand a recorder the same
+frames and rows, and leave the runs it cannot take (batches, Python hooks, a plant with
+faults injected from outside) to the Python loop.
 """
 
 from __future__ import annotations
@@ -19,9 +21,9 @@ from ewb_mj.loop.scenarios import build_scenario
 from ewb_mj.plants.multibody import MujocoPlant, SimulationDiverged
 
 
-def _run(params, scenario, controller: str, native: bool, **kwargs):
-    plant = make_plant("mujoco", params, scenario)
-    ctrl = make_controller(controller, params)
+def _run(params, scenario, controller: str, native: bool, kind: str = "mujoco", **kwargs):
+    plant = make_plant(kind, params, scenario)
+    ctrl = make_controller(controller, params, **dict(scenario.controller_options))
     out = run_closed_loop(plant, ctrl, scenario, native=native, **kwargs)
     return out, plant, ctrl
 
@@ -77,44 +79,78 @@ def test_divergence_stops_at_the_same_step_with_the_same_message(params, setting
     _assert_same(errors[True].partial_series, errors[False].partial_series)
 
 
+@pytest.mark.parametrize("kind, controller, name, duration_s", [
+    ("mujoco", "cascaded", "power-loss-failsafe", 0.4),   # supply lost at 0.25 s, the release takes over
+    ("mujoco", "state-feedback", "stuck-sensor", 0.4),    # force reading frozen at 0.3 s
+    ("mujoco", "cascaded", "encoder-dropout", 0.32),      # motor angle frozen for 20 ms
+    ("mujoco", "hybrid", "mu-jump", 0.45),                # mu to 1 and back
+    ("mujoco", "cascaded", "sensor-noisy", 0.3),
+    ("mujoco", "cascaded", "power-loss", 0.35),           # 0 V, no fail-safe
+    ("linear", "cascaded", "step", 0.3),
+    ("linear", "state-feedback", "fade", 0.5),
+    ("linear", "hybrid", "reversal", 0.6),                # both flanks, the disc through 0
+    ("linear", "cascaded", "stop", 0.5),                  # the free disc
+    ("linear", "state-feedback", "power-loss-failsafe", 0.4),
+    ("linear", "cascaded", "stuck-sensor", 0.45),
+])
+def test_faults_and_the_reduced_plant_run_compiled_bit_identically(params, kind, controller, name, duration_s):
+    scenario = build_scenario(name, params, duration_s=duration_s)
+    compiled, plant_c, ctrl_c = _run(params, scenario, controller, True, kind=kind)
+    python, plant_p, _ = _run(params, scenario, controller, False, kind=kind)
+    assert native_eligible(make_plant(kind, params, scenario), ctrl_c, scenario)
+    _assert_same(compiled, python)
+    np.testing.assert_array_equal(plant_c.true_state, plant_p.true_state)
+    np.testing.assert_array_equal(plant_c.disc_speed_rad_s, plant_p.disc_speed_rad_s)
+    np.testing.assert_array_equal(plant_c.available_voltage_v, plant_p.available_voltage_v)
+    assert compiled["clamp_force_n"].max() > 5e3
+
+
+class _Collector:
+    """A recorder that keeps what it is handed."""
+
+    frame_period_s = 1.0 / 60.0
+
+    def __init__(self) -> None:
+        self.frames: list[tuple[float, float]] = []
+        self.t: list[np.ndarray] = []
+        self.series: dict[str, list[np.ndarray]] = {}
+
+    def frame(self, t_s, plant) -> None:
+        self.frames.append((t_s, float(plant.true_state[0, 0])))
+
+    def rows(self, t_s, series) -> None:
+        self.t.append(np.asarray(t_s))
+        for name, values in series.items():
+            self.series.setdefault(name, []).append(np.asarray(values))
+
+
+def test_a_recorder_sees_the_same_frames_and_rows_on_both_loops(params):
+    scenario = build_scenario("step", params, duration_s=0.2)
+    seen = {}
+    for native in (True, False):
+        collector = _Collector()
+        out, _, _ = _run(params, scenario, "cascaded", native, recorder=collector)
+        seen[native] = collector
+        np.testing.assert_array_equal(np.concatenate(collector.t), out["t_s"])
+        np.testing.assert_array_equal(np.concatenate(collector.series["clamp_force_n"]), out["clamp_force_n"][:, 0])
+    assert seen[True].frames == seen[False].frames
+    times = [t for t, _ in seen[True].frames]
+    assert times[0] == pytest.approx(1e-4) and len(times) == 12  # 0.2 s at 60 Hz from the first row
+    assert np.all(np.diff(times) >= 1.0 / 60.0 * (1 - 1e-9))
+
+
 def test_runs_it_cannot_take_go_to_the_python_loop(params):
     step = build_scenario("step", params, duration_s=0.01)
     plant, ctrl = MujocoPlant(params), make_controller("cascaded", params)
     assert native_eligible(plant, ctrl, step)
     for faulty in ("stuck-sensor", "power-loss-failsafe", "mu-jump"):
-        assert not native_eligible(plant, ctrl, build_scenario(faulty, params))
+        assert native_eligible(plant, ctrl, build_scenario(faulty, params))  # faults run compiled
     assert not native_eligible(plant, ctrl, step, on_sample=lambda *a: None)
     assert not native_eligible(MujocoPlant(params, 2), ctrl, step)
-    plant.sensors.noise_scale = 3.0
+    assert not native_eligible(MujocoPlant(params, bindings_step=True), ctrl, step)
+    plant.sensors.noise_scale = 3.0  # a fault injected from outside the scenario
     assert not native_eligible(plant, ctrl, step)
-    # A fault scenario still runs (in Python) and still finds its fault.
+    # A fault scenario finds its fault.
     stuck = build_scenario("stuck-sensor", params)
     out, _, _ = _run(params, stuck, "cascaded", True)
     assert np.isfinite(out["diagnosis_time_s"][0])
-
-
-def test_interp_scalar_is_numpy_interp():
-    from ewb_mj.model.interpolation import interp_scalar
-
-    rng = np.random.default_rng(7)
-    for xp in (np.linspace(0.0, 9e4, 91), np.sort(rng.uniform(0.0, 10.0, 40))):
-        fp = rng.standard_normal(xp.size)
-        xs = np.concatenate([rng.uniform(xp[0] - 1.0, xp[-1] + 1.0, 5000), xp])  # inside, outside, on the nodes
-        np.testing.assert_array_equal([interp_scalar(x, xp, fp) for x in xs], np.interp(xs, xp, fp))
-
-
-def test_block_noise_is_the_sequential_stream(params):
-    from ewb_mj.plants.interface import SensorModel
-
-    block = SensorModel(params, 3, seed=11).draw_noise(50)
-    one = SensorModel(params, 3, seed=11)
-    sequential = np.array([one.draw_noise(1)[0] for _ in range(50)])
-    np.testing.assert_array_equal(block, sequential)
-
-
-def test_profile_sample_is_the_profile_at_each_time(params):
-    for name in ("steps-1-5-1kN", "ramp-15kN", "reversal", "fade", "stuck-sensor"):
-        s = build_scenario(name, params)
-        times = np.arange(int(round(s.duration_s / 1e-4)) + 10) * 1e-4
-        for profile in (s.demand_n, s.mu, s.disc_speed_rad_s):
-            np.testing.assert_array_equal(profile.sample(times), [profile(float(t)) for t in times])

@@ -145,3 +145,34 @@ def test_other_campaign_in_same_out_exits_2(linear_local, tmp_path, capsys):
     changed = [a if a != "0.2:0.6:2" else "0.2:0.6:3" for a in LINEAR]
     assert main(changed + ["--out", str(out)]) == 2
     assert "different campaign" in capsys.readouterr().err
+
+
+def test_a_one_axis_sweep_is_drawn_as_a_line_plot(monkeypatch):
+    """A sweep over mu alone is a line plot against mu (no map with an invented stiffness axis);
+    a sweep over both is the map."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.axes import Axes
+
+    from ewb_mj.studies.sweep import CampaignSpec
+    from ewb_mj.studies.sweep_output import plot_robustness_map
+
+    calls = []
+    original = Axes.pcolormesh
+
+    def pcolormesh(self, *args, **kwargs):
+        calls.append("map")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Axes, "pcolormesh", pcolormesh)
+    columns = ["case_id", "direction", "mu", "stiffness_scale", "overshoot_pct", "verdict"]
+    one_axis = CampaignSpec(scenario="step", controller="cascaded", mu=(0.2, 0.5, 0.8), stiffness_scale=(1.0,))
+    rows = [[str(i), "forward", str(m), "1.0", str(10 * m), "stable"] for i, m in enumerate(one_axis.mu)]
+    png = plot_robustness_map(columns, rows, one_axis, "overshoot_pct")
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and calls == []
+    two_axes = CampaignSpec(scenario="step", controller="cascaded", mu=(0.2, 0.5), stiffness_scale=(0.5, 1.0))
+    rows = [[str(i), "forward", str(m), str(s), "1.0", "stable"]
+            for i, (m, s) in enumerate((m, s) for m in two_axes.mu for s in two_axes.stiffness_scale)]
+    plot_robustness_map(columns, rows, two_axes, "overshoot_pct")
+    assert "map" in calls

@@ -65,6 +65,25 @@ def test_baseline_bounds_from_metrics_json(quick):
     assert "forward" in metrics["summary"]["region_statement"]
 
 
+def test_headline_states_only_what_the_run_measured(quick):
+    """The headline's scope comes from the cases run: the quick run has no 1-5-1 kN steps, and
+    the worst slow-pole error over every linearised point is stated beside the baseline's."""
+    out, _ = quick
+    metrics = json.loads((out / "metrics.json").read_text())
+    s = metrics["summary"]
+    lin = [c for c in metrics["cases"] if c["kind"] == "linearisation" and c.get("holdable")
+           and c.get("settled", True) and c["screw"] == "ideal"]
+    assert s["all_slow_pole_error_max_pct"] == pytest.approx(max(c["slow_pole_error_max_pct"] for c in lin))
+    assert s["all_slow_pole_error_max_pct"] >= s["baseline_slow_pole_error_max_pct"]
+    scenarios = {c["scenario"] for c in metrics["cases"] if c["kind"] == "closed_loop"}
+    assert set(s["baseline_closed_loop_scenarios"]) <= scenarios
+    report = (out / "report.md").read_text()
+    headline = report[report.index("## Headline"):report.index("## 1.")]
+    assert "1-5-1" not in headline and "steps-1-5-1kN" not in scenarios
+    assert "every linearised point" in headline and s["all_slow_pole_error_worst_case"] in headline
+    assert "quick run measured" in headline
+
+
 def test_fit_recomputed_from_the_written_time_series(quick):
     out, _ = quick
     metrics = json.loads((out / "metrics.json").read_text())

@@ -476,6 +476,30 @@ class RerunRecorder:
                 self._send(name)
         return True
 
+    def log_scalar_series(self, t_s: np.ndarray, values: dict[str, np.ndarray]) -> int:
+        """:meth:`log_scalars` for a block of samples at once (times ``t_s`` increasing, each
+        value array of the same length); returns the samples taken (after thinning)."""
+        t_s = np.asarray(t_s, dtype=float)
+        keep = np.ones(t_s.shape[0], dtype=bool)
+        if self.scalar_period_s:
+            last = self._last_scalar_t
+            for i, t in enumerate(t_s.tolist()):
+                if last is not None and t - last < self.scalar_period_s * (1.0 - 1e-9):
+                    keep[i] = False
+                else:
+                    last = t
+            self._last_scalar_t = last
+        elif t_s.size:
+            self._last_scalar_t = float(t_s[-1])
+        times = t_s[keep].tolist()
+        for name, series in values.items():
+            buf_t, buf_v = self._buffers.setdefault(name, ([], []))
+            buf_t.extend(times)
+            buf_v.extend(np.asarray(series, dtype=float)[keep].tolist())
+            if len(buf_t) >= _SCALAR_FLUSH_SAMPLES:
+                self._send(name)
+        return len(times)
+
     def _send(self, name: str) -> None:
         times, vals = self._buffers.get(name, ([], []))
         if not times:
@@ -511,3 +535,24 @@ class RerunRecorder:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+class RunRecording:
+    """A :class:`RerunRecorder` as a closed-loop run's recorder
+    (:class:`ewb_mj.loop.compiled.SampleRecorder`), on the compiled loop as on the Python one:
+    member 0's poses, contact forces and pad friction at the pose rate (multibody plant only),
+    and its signals (:data:`SIGNAL_LABELS`) from the recorded rows."""
+
+    def __init__(self, recorder: RerunRecorder) -> None:
+        from ewb_mj.loop.runner import COLUMNS
+
+        self.recorder = recorder
+        self.frame_period_s = recorder.pose_period_s
+        self._names = [n for n in SIGNAL_LABELS if n in COLUMNS]
+
+    def frame(self, t_s: float, plant) -> None:
+        if hasattr(plant, "data"):
+            self.recorder.maybe_log_frame(t_s, plant.data[0], plant.pad_friction_n[0])
+
+    def rows(self, t_s: np.ndarray, series: dict[str, np.ndarray]) -> None:
+        self.recorder.log_scalar_series(t_s, {n: series[n] for n in self._names})

@@ -54,7 +54,7 @@ from ewb_mj.loop.scenarios import (
 if TYPE_CHECKING:
     from ewb_mj.plants.multibody import SimulationDiverged
 
-__all__ = ["register", "run", "simulate", "SimulationOutput", "rerun_hook", "check_arguments", "DIVERGED_EXIT_CODE"]
+__all__ = ["register", "run", "simulate", "SimulationOutput", "check_arguments", "DIVERGED_EXIT_CODE"]
 
 #: The loop's control period, s (every plant steps at it; a run records one row per period).
 CONTROL_PERIOD_S = 1e-4
@@ -170,11 +170,12 @@ def mu_label(mu: float) -> str:
 
 def simulate(params, scenario: Scenario, controller_name: str, plant_kind: str, seed: int = 0,
              on_sample=None, progress=None, *, model_path: Path | None = None, controller=None,
-             plant=None) -> tuple[dict, SimulationOutput]:
+             plant=None, recorder=None) -> tuple[dict, SimulationOutput]:
     """Run a scenario; return the series and the files' contents (nothing written).
 
     ``controller`` and ``plant`` may be given already built (else they are built
-    here, the controller with the scenario's ``controller_options``). A
+    here, the controller with the scenario's ``controller_options``); ``recorder``: a
+    :class:`ewb_mj.loop.compiled.SampleRecorder` (a Rerun recording). A
     divergence raises :class:`SimulationDiverged` with ``partial_output`` (a
     :class:`SimulationOutput` of the rows so far) attached.
     """
@@ -186,7 +187,8 @@ def simulate(params, scenario: Scenario, controller_name: str, plant_kind: str, 
     if plant is None:
         plant = make_plant(plant_kind, params, scenario, seed=seed, model_path=model_path)
     try:
-        series = run_closed_loop(plant, controller, scenario, on_sample=on_sample, progress=progress)
+        series = run_closed_loop(plant, controller, scenario, on_sample=on_sample, progress=progress,
+                                 recorder=recorder)
     except SimulationDiverged as exc:
         partial = exc.partial_series
         exc.partial_output = _output(params, scenario, controller_name, plant_kind, seed, partial, exc) \
@@ -263,20 +265,6 @@ def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, s
     return out
 
 
-def rerun_hook(recorder):
-    """``on_sample`` adapter for a :class:`ewb_mj.viz.recorder.RerunRecorder`: batch member 0's poses and signals."""
-    from ewb_mj.loop.runner import COLUMNS
-    from ewb_mj.viz.recorder import SIGNAL_LABELS
-
-    names = [n for n in SIGNAL_LABELS if n in COLUMNS]
-
-    def hook(t_s: float, plant, row: dict) -> None:
-        recorder.maybe_log_frame(t_s, plant.data[0], plant.pad_friction_n[0])
-        recorder.log_scalars(t_s, {n: float(row[n][0]) for n in names})
-
-    return hook
-
-
 def _prepare(args: argparse.Namespace):
     """Validate every input and build the run (nothing written): (params, scenario, controller, plant)."""
     from ewb_mj.loop.demand import read_demand_csv, with_demand
@@ -332,12 +320,12 @@ def run(args: argparse.Namespace) -> int:
 
     recorder = None
     rrd_tmp = None
-    on_sample = None
+    recording = None
     diverged = None
     try:
         if args.rerun is not None or args.spawn:
             from ewb_mj.plants.multibody import compile_model
-            from ewb_mj.viz.recorder import RerunRecorder
+            from ewb_mj.viz.recorder import RerunRecorder, RunRecording
 
             if args.rerun is not None:
                 fd, rrd_tmp = tempfile.mkstemp(dir=args.rerun.parent if str(args.rerun.parent) else ".",
@@ -347,10 +335,10 @@ def run(args: argparse.Namespace) -> int:
                                      compile_model(params, model_path=args.model), exaggeration=args.exaggeration,
                                      spawn=args.spawn, scalar_rate_hz=1000.0)
             recorder.log_static()
-            on_sample = rerun_hook(recorder)
+            recording = RunRecording(recorder)
         try:
             series, output = simulate(params, scenario, args.controller, args.plant, seed=args.seed,
-                                      on_sample=on_sample, progress=progress, controller=controller, plant=plant)
+                                      progress=progress, controller=controller, plant=plant, recorder=recording)
         except SimulationDiverged as exc:
             if getattr(exc, "partial_output", None) is None:
                 raise

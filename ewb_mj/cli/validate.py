@@ -22,17 +22,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _record_representative(params, path: Path) -> str:
     """A 10 kN step at mu = 0.4, forward, state feedback, on the multibody plant, recorded to Rerun."""
-    from ewb_mj.cli.simulate import rerun_hook
     from ewb_mj.controllers import make_controller
     from ewb_mj.loop.runner import make_plant, run_closed_loop
     from ewb_mj.loop.scenarios import build_scenario
-    from ewb_mj.viz.recorder import RerunRecorder
+    from ewb_mj.viz.recorder import RerunRecorder, RunRecording
 
     scenario = build_scenario("step", params, mu=0.4)
     plant = make_plant("mujoco", params, scenario, seed=1)
     recorder = RerunRecorder(path, params, plant.model)
     recorder.log_static()
-    run_closed_loop(plant, make_controller("state-feedback", params), scenario, on_sample=rerun_hook(recorder))
+    run_closed_loop(plant, make_controller("state-feedback", params), scenario, recorder=RunRecording(recorder))
     recorder.close()
     return path.name
 

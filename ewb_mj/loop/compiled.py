@@ -1,20 +1,23 @@
-"""The compiled closed loop: one multibody simulation and its controller in numba.
+"""The compiled closed loop: one simulation and its controller in numba, faults included.
 
 :func:`ewb_mj.loop.runner.run_closed_loop` hands a run to :func:`run_native` when it
-can (:func:`native_eligible`): a single :class:`ewb_mj.plants.multibody.MujocoPlant`
-simulation, a controller with compiled loops (all of :mod:`ewb_mj.controllers` have
-them), a scenario without faults or fail-safe (mu and the bench drum's speed may
-change, as in ``fade`` and ``reversal``), and no per-sample hook. Everything runs
-compiled: the controller (e.g. the cascaded controller's observer, current, rate
-and force loops with its trajectory generator), the plant's pad friction and
-screw loss, ``mj_step``, the divergence checks, the sensors and the recording of
-every column of :class:`ewb_mj.controllers.closed_loop.RecordedRow`. Python takes over every
-``CHECK_INTERVAL_S`` of simulated time for the plant's full divergence check and
-the progress report.
+can (:func:`native_eligible`): a single simulation of the multibody plant
+(:class:`ewb_mj.plants.multibody.MujocoPlant`, stepping the compiled ``mj_step``) or
+of the reduced plant (:class:`ewb_mj.plants.reduced.ReducedPlant`), a controller with
+compiled loops (all of :mod:`ewb_mj.controllers` have them), any built-in scenario
+(faults, the fail-safe release, a changing mu or drum speed, load torques), and no
+per-sample Python hook (a :class:`SampleRecorder` instead: Rerun recordings take
+their poses at block ends and their signals from the record array). Everything
+runs compiled: the controller, the standstill hold, the faults (frozen readings,
+noise, the bridge's voltage after a power loss, the fail-safe release), the
+plant's period, the divergence checks, the sensors and the recording of every
+column of :class:`ewb_mj.controllers.closed_loop.RecordedRow`. Python takes over
+every ``CHECK_INTERVAL_S`` of simulated time (the multibody plant's full divergence
+check, the progress report) and at a recorder's frames.
 
 The kernels are the same functions the Python path calls (:mod:`ewb_mj.plants.kernels`,
-the controllers' kernels) and the sensor noise is the same random stream drawn
-in blocks, so both paths give the same series to the last bit.
+:mod:`ewb_mj.plants.reduced`, the controllers' kernels) and the sensor noise is the
+same random stream drawn in blocks, so both paths give the same series to the last bit.
 
 A controller offers its compiled loops through ``native_parts()`` returning
 :class:`ewb_mj.controllers.closed_loop.NativeParts` (its step and its instance of
@@ -25,6 +28,7 @@ and a ``sample_index``.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 
@@ -33,110 +37,208 @@ from ewb_mj.controllers.closed_loop import (
     CaliperLaw,
     ClosedLoopRun,
     LoopIndex,
+    MultibodyRun,
     NativeParts,
     PowerConfig,
     RecordedRow,
+    ReducedRun,
 )
+from ewb_mj.plants.divergence import CHECK_INTERVAL_S
 
-__all__ = ["native_eligible", "run_native"]
+__all__ = ["native_eligible", "run_native", "SampleRecorder", "frame_steps"]
+
+
+class SampleRecorder(Protocol):
+    """What a run hands to a recording (e.g. Rerun) as it goes, on either loop.
+
+    ``frame(t_s, plant)`` at most every ``frame_period_s`` (the plant at ``t_s``: poses,
+    contacts); ``rows(t_s, series)`` for each block of recorded rows (member 0: each
+    series of shape (n,), ``t_s`` too).
+    """
+
+    frame_period_s: float
+
+    def frame(self, t_s: float, plant) -> None: ...
+
+    def rows(self, t_s: np.ndarray, series: dict[str, np.ndarray]) -> None: ...
+
+
+def frame_steps(n_steps: int, dt_s: float, record_every: int, period_s: float) -> np.ndarray:
+    """The steps ``k`` after which a recorder takes a frame (row times ``(k + 1) dt``): the
+    first row, then each row at least ``period_s`` after the last frame."""
+    out, last = [], None
+    for k in range(record_every - 1, n_steps, record_every):
+        t = (k + 1) * dt_s
+        if last is None or t - last >= period_s * (1.0 - 1e-9):
+            out.append(k)
+            last = t
+    return np.array(out, dtype=np.int64)
 
 
 def native_eligible(plant, controller, scenario, *, on_sample=None) -> bool:
     """Whether :func:`run_native` can run this closed loop (else the Python loop does): one
-    :class:`~ewb_mj.plants.multibody.MujocoPlant` simulation stepping the compiled ``mj_step``
-    (not a user's model file), a controller with ``native_parts``, no faults and no fail-safe
-    in the scenario, healthy sensors, no ``on_sample`` hook."""
+    simulation of the multibody plant stepping the compiled ``mj_step`` (not a user's model
+    file) or of the reduced plant, a controller with ``native_parts``, healthy sensors and
+    the full supply at the start, no ``on_sample`` hook."""
     from ewb_mj.plants.multibody import MujocoPlant
+    from ewb_mj.plants.reduced import ReducedPlant
 
-    return (type(plant) is MujocoPlant and plant.batch_size == 1 and not plant.bindings_step
-            and controller.native_parts() is not None and not scenario.faults and not scenario.fail_safe
-            and on_sample is None and plant.sensors.healthy
-            and bool(np.all(plant.available_voltage_v == plant.params.supply_voltage_v)))
+    kind_ok = ((type(plant) is MujocoPlant and not plant.bindings_step) or type(plant) is ReducedPlant)
+    return (kind_ok and plant.batch_size == 1 and controller.native_parts() is not None and on_sample is None
+            and plant.sensors.healthy and bool(np.all(plant.available_voltage_v == plant.params.supply_voltage_v)))
+
+
+def _multibody_run(plant, scenario, times: np.ndarray) -> MultibodyRun:
+    p, d = plant.params, plant.data[0]
+    q, v = plant._q, plant._v
+    bench = scenario.disc_mode == "bench"
+    return MultibodyRun(
+        disc_steps=scenario.disc_speed_rad_s.sample(times) if bench else np.zeros(times.shape[0]),
+        disc_actuator=plant._disc_act if bench else -1, views=plant._views[0], pads=plant.pad_state(0),
+        pad_normal_n=plant.pad_normal_n[0], index=plant._index, config=plant._config, qpos=d.qpos, qvel=d.qvel,
+        act=d.act, qfrc_constraint=d.qfrc_constraint, qfrc_applied=d.qfrc_applied, qfrc_passive=d.qfrc_passive,
+        warning_number=d.warning.number, warnings_seen=plant._warnings_seen[0],
+        state_index=LoopIndex(int(q["wedge_x"]), int(q["spindle_rotation"]), int(q["caliper_bridge"]),
+                              int(v["wedge_x"]), int(v["spindle_rotation"]), int(plant._disc_dof),
+                              int(q["disc_rotation"])),
+        caliper=CaliperLaw(p.caliper_stiffness_law != "linear", float(p.caliper_stiffness_n_per_m),
+                           float(p.caliper_k1_n_per_m), float(p.caliper_k3_n_per_m3)))
+
+
+def _reduced_run(plant, scenario, times: np.ndarray, mu_steps: np.ndarray) -> ReducedRun:
+    """The reduced plant's state and the discrete model of every region the run can visit:
+    each mu of the run, each rotation the disc can have (the bench's speeds; a free disc's
+    start and standstill), both flanks, from the plant's own discretisation (bit for bit)."""
+    mus, mu_index = np.unique(mu_steps, return_inverse=True)
+    bench = scenario.disc_mode == "bench"
+    disc_steps = scenario.disc_speed_rad_s.sample(times) if bench else np.zeros(times.shape[0])
+    speeds = disc_steps if bench else np.array([plant.disc_speed_rad_s[0], 0.0])
+    rotations = np.unique(np.sign(np.append(speeds, plant.disc_speed_rad_s[0]))).astype(int).tolist()
+    n = plant.true_state.shape[1]
+    shape = (len(mus) * 3 * 2,)
+    ad, bd, ed = np.zeros(shape + (n, n)), np.zeros(shape + (n,)), np.zeros(shape + (n,))
+    c0, f0 = np.zeros(shape + (n,)), np.zeros(shape)
+    for m, mu in enumerate(mus):
+        for rotation in rotations:
+            for flank_index, flank in enumerate((1, -1)):
+                model, a, b, e = plant._discrete(float(mu) * float(rotation) * flank, flank)
+                r = (m * 3 + rotation + 1) * 2 + flank_index
+                ad[r], bd[r], ed[r], c0[r], f0[r] = a, b, e, model.C[0], float(model.f[0])
+    return ReducedRun(
+        x=plant._x[0].copy(), scratch=np.empty(n), disc=np.array([plant._disc[0], plant._disc_angle[0]]),
+        dt_s=float(plant.control_period_s),
+        disc_steps=disc_steps, bench=bench, free_disc_inertia_kg_m2=float(plant.free_disc_inertia_kg_m2),
+        effective_radius_m=float(plant.params.effective_radius_m), mu_index_steps=mu_index.astype(np.int64),
+        region_ad=ad, region_bd=bd, region_ed=ed, region_c0=c0, region_f0=f0,
+        check_every=max(1, int(round(CHECK_INTERVAL_S / plant.control_period_s))))
 
 
 def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurement, *, n_steps: int,
                record_every: int, mu_resolution: float, progress: Callable[[int, int], None] | None,
-               hold=None) -> int:
+               hold=None, fail_safe=None, recorder: SampleRecorder | None = None) -> int:
     """Run the closed loop compiled, filling ``out`` (the runner's arrays); return the rows recorded.
 
     ``plant`` and ``controller`` are reset, the scenario applied at t = 0, and
     ``measurement`` is the plant's first reading; ``hold``: the run's
-    :class:`ewb_mj.controllers.hold.StandstillHold` (state updated in place). A changing mu is applied in steps of
-    ``mu_resolution`` (0: exact), as the Python loop does. Raises
-    :class:`ewb_mj.plants.multibody.SimulationDiverged` as the Python loop would, with
-    ``partial_rows`` set to the rows recorded before the failing step.
+    :class:`ewb_mj.controllers.hold.StandstillHold` (state updated in place); ``fail_safe``:
+    the release of a scenario with ``fail_safe`` (:class:`ewb_mj.loop.faults.FailSafeRelease`).
+    A changing mu is applied in steps of ``mu_resolution`` (0: exact), as the Python loop
+    does. Raises :class:`ewb_mj.plants.divergence.SimulationDiverged` as the Python loop
+    would, with ``partial_rows`` set to the rows recorded before the failing step.
     """
     from ewb_mj.controllers.hold import StandstillHold
-    from ewb_mj.plants.multibody import SimulationDiverged
+    from ewb_mj.loop.faults import FaultInjector
+    from ewb_mj.plants.divergence import SimulationDiverged
+    from ewb_mj.plants.multibody import MujocoPlant
 
     if hold is None:
         hold = StandstillHold(1, plant.control_period_s)
+    multibody = type(plant) is MujocoPlant
     p = plant.params
     dt = plant.control_period_s
     n_rows = out["t_s"].shape[0]
-    d = plant.data[0]
     controller.start(measurement)
     parts: NativeParts = controller.native_parts()
     reading = np.array([measurement.clamp_force_n, measurement.motor_angle_rad, measurement.motor_current_a,
                         measurement.wheel_direction], dtype=float).reshape(4, 1)
     record = np.zeros((n_rows, len(RecordedRow._fields)))
-    q, v = plant._q, plant._v
-    state_index = LoopIndex(int(q["wedge_x"]), int(q["spindle_rotation"]), int(q["caliper_bridge"]), int(v["wedge_x"]),
-                            int(v["spindle_rotation"]), int(plant._disc_dof), int(q["disc_rotation"]))
-    caliper = CaliperLaw(p.caliper_stiffness_law != "linear", float(p.caliper_stiffness_n_per_m),
-                         float(p.caliper_k1_n_per_m), float(p.caliper_k3_n_per_m3))
-    power_config = PowerConfig(float(p.supply_voltage_v), float(p.quiescent_current_a))
     times = np.arange(n_steps) * dt
+    faults, mu_jump = FaultInjector(scenario, p, fail_safe).schedule(n_steps, dt)
     if scenario.batch_mu is not None:
         mu_steps = np.full(n_steps, float(scenario.batch_mu[0]))
     else:
         mu_steps = scenario.mu.sample(times)
-        if mu_resolution > 0:
-            mu_steps = np.round(mu_steps / mu_resolution) * mu_resolution
-    bench = scenario.disc_mode == "bench"
-    disc_steps = scenario.disc_speed_rad_s.sample(times) if bench else np.zeros(n_steps)
-    disc_actuator = plant._disc_act if bench else -1
+    mu_steps = np.where(np.isnan(mu_jump), mu_steps, mu_jump)
+    if mu_resolution > 0:  # as the Python loop sets it
+        mu_steps = np.round(mu_steps / mu_resolution) * mu_resolution
     load_steps = scenario.load_torque_nm.sample(times)
-    limit = float(plant.available_voltage_v[0])
-    check_every = plant._check_every
+    plant_run = _multibody_run(plant, scenario, times) if multibody else _reduced_run(plant, scenario, times, mu_steps)
+    # The multibody plant's full divergence check runs in Python; the reduced plant's check is
+    # compiled, so its blocks are long (Python takes over for the progress report only).
+    check_every = plant._check_every if multibody else 50 * plant_run.check_every
+    stops = set(frame_steps(n_steps, dt, record_every, recorder.frame_period_s).tolist()) if recorder else set()
     demand = scenario.demand_n.sample(times)
+    power_config = PowerConfig(float(p.supply_voltage_v), float(p.quiescent_current_a))
     row = 0
     k = 0
     while k < n_steps:
-        # Python takes over at the plant's full divergence checks only.
-        count = min(n_steps, (k // check_every + 1) * check_every) - k
+        # Python takes over at the plant's full divergence checks and at a recorder's frames only.
+        end = min(n_steps, (k // check_every + 1) * check_every)
+        frame_at = next((s for s in range(k, end) if s in stops), None) if stops else None
+        count = (frame_at + 1 if frame_at is not None else end) - k
+        if multibody:
+            plant_run = plant_run._replace(warnings_seen=plant._warnings_seen[0])
         run = ClosedLoopRun(
             control_period_s=dt, trajectory_n=parts.trajectory_n, diagnosis_flag=parts.diagnosis_flag,
-            demand_n=demand, mu_steps=mu_steps, disc_steps=disc_steps, disc_actuator=disc_actuator,
-            load_steps=load_steps, views=plant._views[0], pads=plant.pad_state(0), pad_normal_n=plant.pad_normal_n[0],
-            index=plant._index, config=plant._config, voltage_limit_v=limit, qpos=d.qpos, qvel=d.qvel, act=d.act,
-            qfrc_constraint=d.qfrc_constraint, qfrc_applied=d.qfrc_applied, qfrc_passive=d.qfrc_passive,
-            warning_number=d.warning.number, warnings_seen=plant._warnings_seen[0], state_index=state_index,
-            caliper=caliper, noise=plant.sensors.draw_noise(count), sensor_config=plant.sensors.config,
-            reading=reading, record=record, row0=row, record_every=record_every, power=power_config,
-            hold_state=hold.state, hold_config=hold.config)
+            demand_n=demand, mu_steps=mu_steps, load_steps=load_steps, faults=faults,
+            noise=plant.sensors.draw_noise(count), sensor_config=plant.sensors.config, reading=reading,
+            record=record, row0=row, record_every=record_every, power=power_config, hold_state=hold.state,
+            hold_config=hold.config, plant=plant_run)
+        row0 = row
         done, row, status, u = parts.closed_loop(k, count, parts.arrays, run)
         controller.sample_index = k + done
-        plant.friction_coefficient = np.array([mu_steps[k + done - 1]])
-        plant._steps += done
-        plant.time_s = plant._steps * dt
+        last = k + done - 1
+        plant.friction_coefficient = np.array([mu_steps[last]])
         plant.last_voltage_v = np.array([u])
-        plant.load_torque_nm = np.array([load_steps[k + done - 1]])
+        plant.available_voltage_v = np.array([faults.voltage_limit_steps[last]])
+        if multibody:
+            plant.load_torque_nm = np.array([load_steps[last]])
+            plant._steps += done
+            plant.time_s = plant._steps * dt
+        else:
+            plant._x[0] = plant_run.x
+            plant._disc[0], plant._disc_angle[0] = plant_run.disc
+            plant.time_s = (k + done) * dt
+        if recorder is not None and row > row0:
+            _hand_rows(recorder, record, row0, row, dt, record_every)
         try:
-            if status == DIVERGED or plant._steps % check_every == 0:
+            if multibody and (status == DIVERGED or plant._steps % check_every == 0):
                 plant._check_divergence(full=plant._steps % check_every == 0)
+            if not multibody and status == DIVERGED:
+                t = (k + done) * dt
+                raise SimulationDiverged(
+                    f"diverged at t = {t:.4f} s: non-finite state; the controller or the parameter set gives an "
+                    "unstable loop", time_s=t, what="non-finite state", setting="check the parameter set")
         except SimulationDiverged as exc:
-            exc.partial_rows = min(row, (plant._steps - 1) // record_every)
-            _copy_record(out, record, exc.partial_rows, plant, dt, record_every)
+            exc.partial_rows = min(row, last // record_every) if multibody else row
+            _copy_record(out, record, exc.partial_rows, dt, record_every)
             raise
+        if recorder is not None and frame_at is not None and frame_at == last:
+            recorder.frame((last + 1) * dt, plant)
         k += done
         if progress is not None and (k // 500 > (k - done) // 500 or k == n_steps):
             progress(k, n_steps)
-    _copy_record(out, record, row, plant, dt, record_every)
+    _copy_record(out, record, row, dt, record_every)
     return row
 
 
-def _copy_record(out: dict[str, np.ndarray], record: np.ndarray, rows: int, plant, dt: float,
+def _hand_rows(recorder: SampleRecorder, record: np.ndarray, row0: int, row: int, dt: float,
+               record_every: int) -> None:
+    t = (np.arange(row0, row) + 1) * record_every * dt
+    recorder.rows(t, {name: record[row0:row, j] for j, name in enumerate(RecordedRow._fields)})
+
+
+def _copy_record(out: dict[str, np.ndarray], record: np.ndarray, rows: int, dt: float,
                  record_every: int) -> None:
     for j, name in enumerate(RecordedRow._fields):
         out[name][:rows, 0] = record[:rows, j] if name != "diagnosis_flag" else record[:rows, j] != 0.0

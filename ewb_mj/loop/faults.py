@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ewb_mj.controllers.closed_loop import FaultSchedule
 from ewb_mj.loop.scenarios import Fault, Scenario
 from ewb_mj.model.params import BrakeParameters
 from ewb_mj.plants.interface import BrakePlant, Measurement
@@ -136,6 +137,41 @@ class FaultInjector:
         elif f.kind == "power-loss":
             self.power_lost = False
             plant.available_voltage_v = np.full(plant.batch_size, plant.params.supply_voltage_v)
+
+    def schedule(self, n_steps: int, dt_s: float) -> tuple[FaultSchedule, np.ndarray]:
+        """The faults step by step for the compiled loop, as :meth:`apply` would set them at
+        ``t_k = k dt_s``: the :class:`~ewb_mj.controllers.closed_loop.FaultSchedule` and the
+        friction coefficient of a ``mu-jump`` per step (NaN: none)."""
+        t = np.arange(n_steps) * dt_s
+        supply = float(self.params.supply_voltage_v)
+        limit = np.full(n_steps, supply)
+        fail_safe = np.zeros(n_steps, dtype=np.bool_)
+        stuck = np.zeros(n_steps, dtype=np.bool_)
+        frozen = np.zeros(n_steps, dtype=np.bool_)
+        noise = np.ones(n_steps)
+        mu = np.full(n_steps, np.nan)
+        for f in self.faults:
+            # Started by apply() once t >= time_s, ended once t >= end_s (both less 1e-12 s).
+            active = (t >= f.time_s - 1e-12) & ~(t >= f.end_s - 1e-12)
+            if f.kind == "stuck-force-sensor":
+                stuck |= active
+            elif f.kind == "noisy-force-sensor":
+                noise[active] = float(f.value)
+            elif f.kind == "encoder-dropout":
+                frozen |= active
+            elif f.kind == "power-loss":
+                limit[active] = 0.0 if self.fail_safe is None else float(self.fail_safe.backup_voltage_v)
+                if self.fail_safe is not None:
+                    fail_safe |= active
+            elif f.kind == "mu-jump":
+                first = np.isnan(mu) & active  # the first mu-jump that covers a step wins
+                mu[first] = float(f.value)
+        release = self.fail_safe or FailSafeRelease(supply)
+        return FaultSchedule(
+            voltage_limit_steps=limit, fail_safe_steps=fail_safe,
+            fail_safe_gain_v_per_rad=float(release.gain_v_per_rad(self.params)),
+            fail_safe_voltage_v=float(release.backup_voltage_v), force_stuck_steps=stuck, angle_frozen_steps=frozen,
+            noise_scale_steps=noise, latch=np.zeros(2)), mu
 
     def voltage(self, controller_voltage_v: np.ndarray, measurement: Measurement) -> np.ndarray:
         """The voltage applied to the bridge: the controller's, or the fail-safe's after a power loss."""

@@ -28,7 +28,7 @@ import numpy as np
 
 from ewb_mj.controllers.closed_loop import COLUMNS, RecordedRow
 from ewb_mj.controllers.hold import HoldOptions, StandstillHold
-from ewb_mj.loop.compiled import native_eligible, run_native
+from ewb_mj.loop.compiled import SampleRecorder, frame_steps, native_eligible, run_native
 from ewb_mj.loop.faults import FailSafeRelease, FaultInjector
 from ewb_mj.loop.scenarios import PLANT_KINDS, Scenario
 from ewb_mj.model.params import BrakeParameters
@@ -102,7 +102,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                     record_every: int = 1, mu_resolution: float = 1e-3, on_sample: SampleHook | None = None,
                     progress: Callable[[int, int], None] | None = None,
                     fail_safe: FailSafeRelease | None = None, native: bool = True,
-                    hold: HoldOptions | None = None) -> dict[str, np.ndarray]:
+                    hold: HoldOptions | None = None, recorder: SampleRecorder | None = None) -> dict[str, np.ndarray]:
     """Run a scenario in closed loop; return the recorded time series.
 
     Parameters
@@ -122,12 +122,14 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     progress : called as ``progress(done_steps, total_steps)`` every 500 steps and at the end.
     fail_safe : the release mechanism of a scenario with ``fail_safe`` (None: the default
         :class:`ewb_mj.loop.faults.FailSafeRelease`).
-    native : run compiled (:mod:`ewb_mj.loop.compiled`) where possible: one multibody
-        simulation, a scenario without faults or fail-safe, no ``on_sample`` (every
-        controller has its compiled loops). Same series to the last bit; False: always
-        the Python loop.
+    native : run compiled (:mod:`ewb_mj.loop.compiled`) where possible: one simulation
+        (multibody or reduced), any scenario, no ``on_sample`` (every built-in controller
+        has its compiled loops). Same series to the last bit; False: always the Python loop.
     hold : the wheel control unit's standstill hold between the controller and the
         bridge (:mod:`ewb_mj.controllers.hold`; None: the default :class:`HoldOptions`, on).
+    recorder : a :class:`ewb_mj.loop.compiled.SampleRecorder` (e.g. Rerun): frames of the
+        plant at most every ``recorder.frame_period_s`` and the recorded rows of member 0,
+        on the compiled loop as on this one.
 
     Returns
     -------
@@ -181,13 +183,16 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     if native and native_eligible(plant, controller, scenario, on_sample=on_sample):
         try:
             run_native(plant, controller, scenario, out, measurement, n_steps=n_steps, record_every=record_every,
-                       mu_resolution=float(mu_resolution), progress=progress, hold=supervisor)
+                       mu_resolution=float(mu_resolution), progress=progress, hold=supervisor,
+                       fail_safe=fail_safe, recorder=recorder)
         except SimulationDiverged as exc:
             exc.partial_series = _truncate(out, exc.partial_rows, controller)
             raise
         out["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
         return out
     check_every = max(1, int(round(CHECK_INTERVAL_S / dt)))
+    frames = set(frame_steps(n_steps, dt, record_every, recorder.frame_period_s).tolist()) if recorder else set()
+    handed = 0  # rows handed to the recorder
     for k in range(n_steps):
         t = k * dt
         if varying:
@@ -211,6 +216,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                     setting="check the parameter set")
         except SimulationDiverged as exc:
             exc.partial_series = _truncate(out, row_i, controller)
+            if recorder is not None:
+                _hand_rows(recorder, out, handed, row_i)
             raise
         if (k + 1) % record_every == 0 and row_i < n_rows:
             x = plant.true_state
@@ -238,10 +245,24 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
             row_i += 1
             if on_sample is not None:
                 on_sample(t_row, plant, row)
+            if recorder is not None and (row_i - handed >= 1000 or k in frames):
+                handed = _hand_rows(recorder, out, handed, row_i)
+            if k in frames:
+                recorder.frame(t_row, plant)
         if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n_steps):
             progress(k + 1, n_steps)
+    if recorder is not None:
+        _hand_rows(recorder, out, handed, row_i)
     out["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
     return out
+
+
+def _hand_rows(recorder: SampleRecorder, out: dict[str, np.ndarray], start: int, stop: int) -> int:
+    """Hand rows ``start:stop`` of member 0 to a recorder; return ``stop``."""
+    if stop > start:
+        recorder.rows(out["t_s"][start:stop].copy(),
+                      {name: out[name][start:stop, 0].astype(float) for name in RecordedRow._fields})
+    return stop
 
 
 def _truncate(out: dict[str, np.ndarray], rows: int, controller) -> dict[str, np.ndarray]:

@@ -14,13 +14,53 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from ewb_mj.model.params import BrakeParameters
 from ewb_mj.model.reduced import ReducedModel, reduced_model, screw_torque_factors
 from ewb_mj.plants.interface import BrakePlant, Measurement
 
-__all__ = ["ReducedPlant", "region_screw_efficiency"]
+__all__ = ["ReducedPlant", "region_screw_efficiency", "reduced_advance", "reduced_clamp_force_n",
+           "reduced_brake_torque_nm", "free_disc_speed_rad_s"]
+
+
+# --- the one implementation of each step's arithmetic (the plant and the compiled loop) ----
+@numba.njit(cache=True, inline="always")
+def reduced_advance(x, ad, bd, ed, motor_voltage_v, scratch):  # pragma: no cover
+    """One ZOH step of the affine model in place: ``x <- Ad x + Bd u + ed`` (state (5,);
+    ``scratch``: an array of the state's size)."""
+    n = x.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += ad[i, j] * x[j]
+        scratch[i] = acc + bd[i] * motor_voltage_v + ed[i]
+    for i in range(n):
+        x[i] = scratch[i]
+
+
+@numba.njit(cache=True, inline="always")
+def reduced_clamp_force_n(x, c0, f0):  # pragma: no cover
+    """The clamp force ``C_F x + f_F``, N, at least 0 (the pads cannot pull on the disc)."""
+    acc = 0.0
+    for j in range(x.shape[0]):
+        acc += c0[j] * x[j]
+    return max(acc + f0, 0.0)
+
+
+@numba.njit(cache=True, inline="always")
+def reduced_brake_torque_nm(mu, clamp_force_n, effective_radius_m, disc_speed_rad_s):  # pragma: no cover
+    """The pads' friction torque on the disc, N m: ``2 mu F_N r_eff`` against the rotation (0 at standstill)."""
+    return 2.0 * mu * clamp_force_n * effective_radius_m * np.sign(disc_speed_rad_s)
+
+
+@numba.njit(cache=True, inline="always")
+def free_disc_speed_rad_s(speed_rad_s, brake_torque_nm, inertia_kg_m2, dt_s):  # pragma: no cover
+    """The free rig's disc speed after one step of braking, rad/s: friction stops the disc, it
+    does not reverse it."""
+    new = speed_rad_s - brake_torque_nm / inertia_kg_m2 * dt_s
+    return 0.0 if np.sign(new) != np.sign(speed_rad_s) else new
 
 
 def region_screw_efficiency(params: BrakeParameters, mu_signed: float) -> float:
@@ -100,19 +140,24 @@ class ReducedPlant(BrakePlant):
         """On the reduced plant the bench holds the disc speed exactly."""
         self.set_disc_speed(speed_rad_s)
 
+    @property
+    def free_disc_inertia_kg_m2(self) -> float:
+        """The free rig's inertia on the disc's axis (rig and disc), kg m^2."""
+        p = self.params
+        return p.rig_inertia_kg_m2 + 0.5 * p.disc_mass_kg * p.disc_radius_m**2
+
     def _advance(self, motor_voltage_v: np.ndarray) -> None:
-        x_new = np.empty_like(self._x)
+        x_new = self._x.copy()
+        scratch = np.empty(x_new.shape[1])
         for b, key in enumerate(self._regions()):
             _, ad, bd, ed = self._discrete(*key)
-            x_new[b] = ad @ self._x[b] + bd * motor_voltage_v[b] + ed
+            reduced_advance(x_new[b], ad, bd, ed, float(motor_voltage_v[b]), scratch)
         self._x = x_new
         self._disc_angle = self._disc_angle + self._disc * self.control_period_s
         if self.disc_mode == "free":
             torque = self.brake_torque_nm
-            inertia = self.params.rig_inertia_kg_m2 + 0.5 * self.params.disc_mass_kg * self.params.disc_radius_m**2
-            new = self._disc - torque / inertia * self.control_period_s
-            # Friction stops the disc; it does not reverse it.
-            self._disc = np.where(np.sign(new) != np.sign(self._disc), 0.0, new)
+            self._disc = np.array([free_disc_speed_rad_s(w, tq, self.free_disc_inertia_kg_m2, self.control_period_s)
+                                   for w, tq in zip(self._disc.tolist(), torque.tolist(), strict=True)])
 
     @property
     def true_state(self) -> np.ndarray:
@@ -128,14 +173,16 @@ class ReducedPlant(BrakePlant):
         out = np.empty(self.batch_size)
         for b, key in enumerate(self._regions()):
             model = self._discrete(*key)[0]
-            out[b] = model.C[0] @ self._x[b] + model.f[0]
-        # Contact is unilateral: the pads cannot pull on the disc.
-        return np.maximum(out, 0.0)
+            # Contact is unilateral: the pads cannot pull on the disc.
+            out[b] = reduced_clamp_force_n(self._x[b], model.C[0], float(model.f[0]))
+        return out
 
     @property
     def brake_torque_nm(self) -> np.ndarray:
-        rotation = np.sign(self._disc)
-        return 2.0 * self.friction_coefficient * self.clamp_force_n * self.params.effective_radius_m * rotation
+        r = self.params.effective_radius_m
+        return np.array([reduced_brake_torque_nm(mu, f, r, w) for mu, f, w in
+                         zip(self.friction_coefficient.tolist(), self.clamp_force_n.tolist(), self._disc.tolist(),
+                             strict=True)])
 
     @property
     def disc_speed_rad_s(self) -> np.ndarray:

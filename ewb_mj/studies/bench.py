@@ -23,7 +23,12 @@ processes load the machine):
   them (``python_share_pct``: controller, sensors, friction laws, runner; immune
   to the machine's speed drifting between two timings) and the throughput over
   one simulation's;
-* ``reduced``: the closed loop on the reduced (linear) plant.
+* ``reduced``: the closed loop on the reduced (linear) plant;
+* ``scenarios``: every built-in scenario (faults included) with the cascaded controller
+  on each plant: the real-time factor, the wall time over bare ``mj_step`` for the
+  multibody plant, and which loop ran it (``compiled`` or ``python``: a batch);
+* ``output``: start-up, the time-series writer's rows per second, and (full run) a
+  10 s multibody run from the shell against 10 s of bare ``mj_step``.
 
 ``run_benchmark(quick=True)`` runs a tiny version (CI checks the command, not
 the numbers).
@@ -269,9 +274,64 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
 
     wall, _ = _median_time(closed_loop(p, ctrl, reduced, loop_s), repeats)
     out["reduced"] = {"controller": "cascaded", "realtime_factor": loop_s / wall, "us_per_step": wall / n_loop * 1e6}
+    out["scenarios"] = scenario_speeds(p, 0.01 if quick else 0.5, 1 if quick else 3, bare_s_per_step)
     out["output"] = startup_and_output(p, ctrl, 0.05 if quick else 5.0, repeats)
+    if not quick:
+        out["output"]["shell_run"] = shell_run(10.0, bare_s_per_step, dt)
     out["machine"]["load_average_end"] = os.getloadavg()[0]
     return out
+
+
+def scenario_speeds(p: BrakeParameters, duration_s: float, repeats: int, bare_s_per_step: float) -> dict:
+    """Every built-in scenario with the cascaded controller, ``duration_s`` of it (at most
+    its own duration), on the multibody and on the reduced plant: the real-time factor
+    (simulated s, summed over a batch, per wall s), for the multibody plant the wall time
+    over bare ``mj_step`` of the same steps, and the loop that ran it."""
+    from ewb_mj.controllers import make_controller
+    from ewb_mj.loop.compiled import native_eligible
+    from ewb_mj.loop.runner import make_plant, run_closed_loop
+    from ewb_mj.loop.scenarios import SCENARIO_NAMES, build_scenario
+
+    out: dict = {}
+    for name in SCENARIO_NAMES:
+        scenario = build_scenario(name, p)
+        seconds = min(duration_s, scenario.duration_s)
+        entry = {}
+        for kind in ("mujoco", "linear"):
+            if kind == "linear" and scenario.needs_standstill_friction:
+                continue
+            plant = make_plant(kind, p, scenario)
+            ctrl = make_controller("cascaded", p, **dict(scenario.controller_options))
+            run = lambda plant=plant, ctrl=ctrl, scenario=scenario, s=seconds: run_closed_loop(  # noqa: E731
+                plant, ctrl, scenario, duration_s=s)
+            run()  # compile or load the kernels
+            wall, _ = _median_time(run, repeats)
+            steps = int(round(seconds / plant.control_period_s))
+            e = {"realtime_factor": scenario.batch_size * seconds / wall,
+                 "loop": "compiled" if native_eligible(plant, ctrl, scenario) else "python"}
+            if kind == "mujoco":
+                substeps = getattr(plant, "substeps", 1)
+                e["wall_over_bare"] = wall / (scenario.batch_size * steps * substeps * bare_s_per_step)
+            entry["multibody" if kind == "mujoco" else "reduced"] = e
+        out[name] = entry
+    return out
+
+
+def shell_run(duration_s: float, bare_s_per_step: float, dt: float) -> dict:
+    """``ewb-mj simulate --scenario step --duration D`` from the shell (start-up, simulation,
+    output), once, against ``D`` of bare ``mj_step``: the wall time and the target
+    ``1.3 x bare + 0.5 s``."""
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "ewb_mj", "simulate", "--scenario", "step", "--duration",
+                        str(duration_s), "--out", tmp, "--no-progress"], check=True, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+    bare = duration_s / dt * bare_s_per_step
+    return {"duration_s": duration_s, "wall_s": wall, "bare_s": bare, "target_s": 1.3 * bare + 0.5}
 
 
 def startup_and_output(p: BrakeParameters, controller, duration_s: float, repeats: int) -> dict:
@@ -325,8 +385,21 @@ def format_table(r: dict) -> str:
     red = r["reduced"]
     lines += ["", f"reduced plant ({red['controller']}): {red['realtime_factor']:.3f}x real time, "
                   f"{red['us_per_step']:.1f} us per step"]
+    sc = r.get("scenarios")
+    if sc:
+        lines += ["", "every scenario, cascaded (x real time; multibody: wall over bare mj_step; the loop)",
+                  f"  {'scenario':21s} {'multibody':>10s} {'/bare':>7s} {'loop':>9s} {'reduced':>10s} {'loop':>9s}"]
+        for name, e in sc.items():
+            mb, red = e["multibody"], e.get("reduced")
+            red_text = f"{red['realtime_factor']:10.1f} {red['loop']:>9s}" if red else f"{'-':>10s} {'':>9s}"
+            lines.append(f"  {name:21s} {mb['realtime_factor']:10.2f} {mb['wall_over_bare']:7.2f} {mb['loop']:>9s} "
+                         f"{red_text}")
     o = r.get("output")
     if o:
-        lines += [f"start-up (ewb-mj params --json): {o['startup_s']:.2f} s; timeseries.csv: "
+        lines += ["", f"start-up (ewb-mj params --json): {o['startup_s']:.2f} s; timeseries.csv: "
                   f"{o['csv_rows_per_s'] / 1e6:.2f} million rows of {o['csv_columns']} columns per s"]
+        s = o.get("shell_run")
+        if s:
+            lines.append(f"a {s['duration_s']:g} s multibody run from the shell: {s['wall_s']:.2f} s; bare mj_step "
+                         f"{s['bare_s']:.2f} s; target 1.3 x bare + 0.5 s = {s['target_s']:.2f} s")
     return "\n".join(lines) + "\n"

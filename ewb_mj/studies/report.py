@@ -57,7 +57,18 @@ def summarise(results: list[dict]) -> dict:
         "efficiency_screw_slow_pole_error_max_pct": _finite_max(r["slow_pole_error_max_pct"] for r in sliding),
         "efficiency_screw_operating_points": len(sliding),
         "stuck_screw_slow_pole_error_max_pct": _finite_max(r["slow_pole_error_max_pct"] for r in stuck),
+        # The scope of the headline: what this run measured.
+        "baseline_mus": sorted({float(r["mu"]) for r in base_lin}),
+        "baseline_forces_n": sorted({float(r["force_n"]) for r in base_lin}),
+        "baseline_closed_loop_scenarios": sorted({r["scenario"] for r in base_closed}),
+        "all_slow_pole_error_max_pct": _finite_max(r["slow_pole_error_max_pct"] for r in lin),
+        "all_operating_points": len(lin),
     }
+    worst = max((r for r in lin if math.isfinite(r["slow_pole_error_max_pct"])),
+                key=lambda r: r["slow_pole_error_max_pct"], default=None)
+    summary["all_slow_pole_error_worst_case"] = (
+        f"{worst['direction']}, {worst['law']} caliper, mu = {worst['mu']:g}, {worst['force_n'] / 1e3:g} kN"
+        if worst else "none")
     summary["baseline_checks"] = {
         "slow_poles_within_5_pct": summary["baseline_slow_pole_error_max_pct"] <= 5.0,
         "magnitude_within_1_db_to_50_hz": summary["baseline_mag_error_max_db_50hz"] <= 1.0,
@@ -181,7 +192,7 @@ def _plots(results: list[dict], out: Path) -> list[str]:
                 if rows:
                     ax.scatter([r["mu"] for r in rows], [r["slow_pole_error_max_pct"] for r in rows], marker=marker,
                                color=color, label=f"{direction}, {law} caliper")
-        ax.axhline(5.0, color="k", lw=0.8, ls=":")
+        ax.axhline(5.0, color="k", lw=0.8, ls=":", label="5 % target")
         ax.set_yscale("log")
         ax.set_xlabel("mu")
         ax.set_ylabel("largest slow-pole error [%]")
@@ -194,18 +205,28 @@ def _plots(results: list[dict], out: Path) -> list[str]:
     closed = [r for r in results if r["kind"] == "closed_loop" and r["effect"] == "baseline" and "_csv" in r]
     controllers = sorted({r["controller"] for r in closed})
     if closed:
-        fig, axes = plt.subplots(len(controllers), 1, figsize=(7, 2.4 * len(controllers)), sharex=True, squeeze=False)
-        for ax, controller in zip(axes[:, 0], controllers):
+        fig, axes = plt.subplots(len(controllers), 2, figsize=(10, 2.5 * len(controllers)), sharex=True,
+                                 squeeze=False, gridspec_kw={"width_ratios": [3, 2]})
+        for (ax, err_ax), controller in zip(axes, controllers, strict=True):
             for i, r in enumerate(r for r in closed if r["controller"] == controller and r["direction"] == "forward"):
                 mb = _read_csv_text(r["_csv"]["mujoco"])
                 red = _read_csv_text(r["_csv"]["linear"])
-                ax.plot(mb["t_s"], mb["clamp_force_n"] / 1e3, color=f"C{i}", label=f"mu {r['mu']:g}")
-                ax.plot(red["t_s"], red["clamp_force_n"] / 1e3, "--", color=f"C{i}", lw=0.9)
+                ax.plot(mb["t_s"], mb["clamp_force_n"] / 1e3, color=f"C{i}", lw=2.2, alpha=0.45,
+                        label=f"mu {r['mu']:g}")
+                ax.plot(red["t_s"], red["clamp_force_n"] / 1e3, color=f"C{i}", lw=0.9, ls=(0, (4, 2)))
+                n = min(len(mb["t_s"]), len(red["t_s"]))
+                err_ax.plot(mb["t_s"][:n], (mb["clamp_force_n"][:n] - red["clamp_force_n"][:n]) / 1e3,
+                            color=f"C{i}", lw=0.8)
             ax.set_ylabel("F_N [kN]")
-            ax.set_title(f"{controller}: multibody (solid) and reduced (dashed)", fontsize=9)
+            ax.set_title(f"{controller}: multibody (wide, pale) and reduced (dashed)", fontsize=9)
             ax.grid(True, alpha=0.3)
+            err_ax.set_ylabel("multibody - reduced [kN]")
+            err_ax.set_title(f"{controller}: difference", fontsize=9)
+            err_ax.axhline(0.0, color="k", lw=0.6)
+            err_ax.grid(True, alpha=0.3)
         axes[0, 0].legend(fontsize=7, ncol=5)
         axes[-1, 0].set_xlabel("t [s]")
+        axes[-1, 1].set_xlabel("t [s]")
         fig.tight_layout()
         fig.savefig(out / "closed_loop_force.png", dpi=110)
         plt.close(fig)
@@ -213,14 +234,17 @@ def _plots(results: list[dict], out: Path) -> list[str]:
     summary = summarise(results)
     losses = summary["nonlinearity_losses"]
     if losses:
-        fig, ax = plt.subplots(figsize=(7, 0.4 * len(losses) + 1.5))
+        fig, ax = plt.subplots(figsize=(9, 0.55 * len(losses) + 1.6))
         labels = [f"{r['effect']} ({r['controller']}, {r['direction']})" for r in losses]
-        ax.barh(labels, [r["fit_force_pct"] for r in losses], color="C0", label="force")
-        ax.barh(labels, [r["fit_angle_pct"] for r in losses], color="C1", alpha=0.5, label="motor angle")
-        ax.axvline(FIT_REGION_PCT, color="k", lw=0.8, ls=":")
+        y = np.arange(len(losses))
+        ax.barh(y - 0.2, [r["fit_force_pct"] for r in losses], height=0.38, color="C0", label="force")
+        ax.barh(y + 0.2, [r["fit_angle_pct"] for r in losses], height=0.38, color="C1", label="motor angle")
+        ax.set_yticks(y, labels, fontsize=8)
+        ax.invert_yaxis()
+        ax.axvline(FIT_REGION_PCT, color="k", lw=0.8, ls=":", label=f"{FIT_REGION_PCT:.0f} % region limit")
         ax.set_xlim(-50, 100)
         ax.set_xlabel("fit of the reduced model to the multibody model [%]")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="lower left")
         fig.tight_layout()
         fig.savefig(out / "nonlinearity_fit.png", dpi=110)
         plt.close(fig)
@@ -278,17 +302,25 @@ def _markdown(metrics: dict, plots: list[str]) -> str:
         "at a time. Baseline: forward braking, linear caliper, ideal roller screw. "
         "Fit = 100 (1 - ||y - y_hat|| / ||y - mean(y)||), y the multibody trace, y_hat the reduced model's.",
         "",
-        "## Headline (baseline: forward, linear caliper, ideal screw, small signals)",
+        f"## Headline (what this {metrics['campaign']} run measured)",
+        "",
+        f"Baseline: forward, linear caliper, ideal screw, small signals; linearised at mu = "
+        f"{', '.join(f'{m:g}' for m in s['baseline_mus'])} and "
+        f"{', '.join(f'{f / 1e3:g}' for f in s['baseline_forces_n'])} kN; closed loop: "
+        f"{', '.join(s['baseline_closed_loop_scenarios']) or 'none'}.",
         "",
         "| check | measured | target | verdict |",
         "|---|---|---|---|",
-        f"| slow poles, largest relative error | {_fmt(s['baseline_slow_pole_error_max_pct'])} % | <= 5 % | "
-        f"{ok(checks['slow_poles_within_5_pct'])} |",
+        f"| slow poles, largest relative error (baseline) | {_fmt(s['baseline_slow_pole_error_max_pct'])} % | "
+        f"<= 5 % | {ok(checks['slow_poles_within_5_pct'])} |",
+        f"| slow poles at every linearised point ({s['all_operating_points']}: both directions, both caliper "
+        f"laws), worst {s['all_slow_pole_error_worst_case']} | {_fmt(s['all_slow_pole_error_max_pct'])} % | "
+        f"reported | {'within 5 %' if s['all_slow_pole_error_max_pct'] <= 5.0 else 'beyond 5 %'} |",
         f"| frequency response magnitude, 0.1 to 50 Hz | {_fmt(s['baseline_mag_error_max_db_50hz'])} dB | <= 1 dB | "
         f"{ok(checks['magnitude_within_1_db_to_50_hz'])} |",
         f"| frequency response phase, 0.1 to 50 Hz | {_fmt(s['baseline_phase_error_max_deg_50hz'])} deg | <= 10 deg | "
         f"{ok(checks['phase_within_10_deg_to_50_hz'])} |",
-        f"| closed-loop force fit, every controller and mu (10 kN and 1-5-1 kN steps) | "
+        f"| closed-loop force fit, every controller and mu ({', '.join(s['baseline_closed_loop_scenarios'])}) | "
         f"{_fmt(s['baseline_closed_loop_force_fit_min_pct'])} % "
         f"| >= 95 % | {ok(checks['closed_loop_force_fit_at_least_95_pct'])} |",
         f"| efficiency screw on its sliding branch: slow poles vs the reduced model with eta_f / 1 / eta_b | "
