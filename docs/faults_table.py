@@ -132,7 +132,7 @@ def main_() -> int:
         "",
         "## Faults of the brake (`ewb-mj simulate --scenario NAME`, multibody plant, mu = 0.4, forward)",
         "",
-        "Fault at 0.25 s (`sensor-stuck`: 0.3 s, and the demand rises 1.5x; `current-limit`: the limit is",
+        "Fault at 0.25 s (`stuck-force-sensor`: 0.3 s, and the demand rises 1.5x; `current-limit`: the limit is",
         "40 A for the whole run, 20 kN step in the ABS mode). *Stable*: the force stays inside the sensor's",
         "range and over the last 50 ms varies by less than max(500 N, 5 % of the demand) with the motor at",
         "rest. *After visible*: from the first sample at which the trajectory and the measured force part by",

@@ -145,3 +145,16 @@ def test_users_folders_install_under_ewb_mj(tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["True", "True", "True", "True"]
+
+
+def test_each_command_module_is_named_as_its_command():
+    import argparse
+    import importlib
+
+    from ewb_mj.cli.main import COMMAND_MODULES
+
+    for name in COMMAND_MODULES:
+        parser = argparse.ArgumentParser()
+        sub = parser.add_subparsers()
+        importlib.import_module(name).register(sub)
+        assert list(sub.choices) == [name.rsplit(".", 1)[1].replace("_", "-")], name

@@ -367,7 +367,8 @@ def test_same_inputs_and_seed_give_bit_identical_outputs(tmp_path, capsys):
     runs = []
     for i in range(2):
         out = tmp_path / f"run{i}"
-        rc, err = _main(["simulate", "--scenario", "sensor-noisy", "--plant", "multibody", "--controller", "cascaded",
+        rc, err = _main(["simulate", "--scenario", "noisy-force-sensor", "--plant", "multibody",
+                         "--controller", "cascaded",
                          "--duration", "0.3", "--seed", "7", "--out", str(out), "--no-progress"], capsys)
         assert rc == 0, err
         runs.append(((out / "timeseries.csv").read_bytes(), (out / "summary.json").read_bytes()))

@@ -166,7 +166,8 @@ def test_reversal_fade_stop_end_stable_without_diagnosis(params, out_dir, name):
 @pytest.mark.parametrize("frozen_time_s", [0.02, 0.0])
 def test_stuck_force_sensor_raises_the_diagnosis_within_50_ms(params, out_dir, frozen_time_s):
     """Default (both checks) and the trajectory-vs-measurement check alone (frozen check off)."""
-    scenario, [(series, s)] = _run(params, out_dir, "stuck-sensor", options={"frozen_time_s": frozen_time_s})
+    scenario, [(series, s)] = _run(params, out_dir, "stuck-force-sensor-rising-demand",
+                                   options={"frozen_time_s": frozen_time_s})
     assert s["diagnosis_raised"]
     assert 0.0 <= s["diagnosis_latency_s"] < 0.05
     before = series["t_s"] < scenario.faults[0].time_s

@@ -135,3 +135,19 @@ def test_simulate_help_lists_every_scenario_and_controller(capsys):
     for name, line in (*SCENARIO_DESCRIPTIONS.items(), *CONTROLLER_DESCRIPTIONS.items()):
         assert f"{name:21s} {line}" in text, name
     assert "default cascaded" in text
+
+
+def test_earlier_scenario_names_still_work_with_a_one_line_notice(tmp_path, capsys, params):
+    """Each fault scenario is named as its fault kind; the earlier names still run."""
+    from ewb_mj.cli.main import main
+    from ewb_mj.loop.scenarios import build_scenario
+
+    assert build_scenario("stuck-sensor", params).name == "stuck-force-sensor-rising-demand"
+    assert build_scenario("sensor-stuck", params).faults[0].kind == build_scenario("sensor-stuck", params).name
+    out = tmp_path / "run"
+    code = main(["simulate", "--scenario", "sensor-noisy", "--plant", "reduced", "--duration", "0.05",
+                 "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 0
+    assert err.strip().splitlines() == ["ewb-mj: note: scenario sensor-noisy is now noisy-force-sensor"]
+    assert json.loads((out / "summary.json").read_text())["scenario"]["name"] == "noisy-force-sensor"

@@ -17,8 +17,8 @@ from ewb_mj.loop.runner import batch_member, make_plant, run_closed_loop
 from ewb_mj.loop.scenarios import build_scenario
 
 CONTROLLERS = ("cascaded", "state-feedback")
-#: Scenario -> simulated time of the test, s (shortened: the fault strikes at 0.25 s, 0.3 s for sensor-stuck).
-DURATIONS = {"sensor-stuck": 0.4, "sensor-noisy": 0.4, "encoder-dropout": 0.4, "current-limit": 0.35,
+#: Scenario -> simulated time of the test, s (shortened: the fault strikes at 0.25 s, 0.3 s for stuck-force-sensor).
+DURATIONS = {"stuck-force-sensor": 0.4, "noisy-force-sensor": 0.4, "encoder-dropout": 0.4, "current-limit": 0.35,
              "mu-jump": 0.55, "power-loss": 0.4, "power-loss-failsafe": 0.4}
 
 
@@ -46,10 +46,10 @@ def _assess(params, controllers, scenario_name: str, controller: str) -> tuple[d
 def test_fault_is_survived_or_diagnosed(params, controllers, name, controller):
     a, series = _assess(params, controllers, name, controller)
     assert a is not None and a["ok"], a["outcome"]
-    if name == "sensor-stuck":
+    if name == "stuck-force-sensor":
         # The TG sees the frozen reading: the flag rises within 50 ms of the fault.
         assert a["diagnosis_raised"] and a["diagnosis_latency_s"] <= 0.05
-    elif name in ("sensor-noisy", "encoder-dropout", "mu-jump"):
+    elif name in ("noisy-force-sensor", "encoder-dropout", "mu-jump"):
         assert a["stable"] and a["tracks_demand"], a["outcome"]
     elif name == "current-limit":
         assert a["stable"] and a["tracks_demand"], a["outcome"]

@@ -81,17 +81,17 @@ def test_divergence_stops_at_the_same_step_with_the_same_message(params, setting
 
 @pytest.mark.parametrize("kind, controller, name, duration_s", [
     ("mujoco", "cascaded", "power-loss-failsafe", 0.4),   # supply lost at 0.25 s, the release takes over
-    ("mujoco", "state-feedback", "stuck-sensor", 0.4),    # force reading frozen at 0.3 s
+    ("mujoco", "state-feedback", "stuck-force-sensor-rising-demand", 0.4),    # force reading frozen at 0.3 s
     ("mujoco", "cascaded", "encoder-dropout", 0.32),      # motor angle frozen for 20 ms
     ("mujoco", "hybrid", "mu-jump", 0.45),                # mu to 1 and back
-    ("mujoco", "cascaded", "sensor-noisy", 0.3),
+    ("mujoco", "cascaded", "noisy-force-sensor", 0.3),
     ("mujoco", "cascaded", "power-loss", 0.35),           # 0 V, no fail-safe
     ("linear", "cascaded", "step", 0.3),
     ("linear", "state-feedback", "fade", 0.5),
     ("linear", "hybrid", "reversal", 0.6),                # both flanks, the disc through 0
     ("linear", "cascaded", "stop", 0.5),                  # the free disc
     ("linear", "state-feedback", "power-loss-failsafe", 0.4),
-    ("linear", "cascaded", "stuck-sensor", 0.45),
+    ("linear", "cascaded", "stuck-force-sensor-rising-demand", 0.45),
 ])
 def test_faults_and_the_reduced_plant_run_compiled_bit_identically(params, kind, controller, name, duration_s):
     scenario = build_scenario(name, params, duration_s=duration_s)
@@ -143,7 +143,7 @@ def test_runs_it_cannot_take_go_to_the_python_loop(params):
     step = build_scenario("step", params, duration_s=0.01)
     plant, ctrl = MujocoPlant(params), make_controller("cascaded", params)
     assert native_eligible(plant, ctrl, step)
-    for faulty in ("stuck-sensor", "power-loss-failsafe", "mu-jump"):
+    for faulty in ("stuck-force-sensor-rising-demand", "power-loss-failsafe", "mu-jump"):
         assert native_eligible(plant, ctrl, build_scenario(faulty, params))  # faults run compiled
     assert not native_eligible(plant, ctrl, step, on_sample=lambda *a: None)
     assert not native_eligible(MujocoPlant(params, 2), ctrl, step)
@@ -151,6 +151,6 @@ def test_runs_it_cannot_take_go_to_the_python_loop(params):
     plant.sensors.noise_scale = 3.0  # a fault injected from outside the scenario
     assert not native_eligible(plant, ctrl, step)
     # A fault scenario finds its fault.
-    stuck = build_scenario("stuck-sensor", params)
+    stuck = build_scenario("stuck-force-sensor-rising-demand", params)
     out, _, _ = _run(params, stuck, "cascaded", True)
     assert np.isfinite(out["diagnosis_time_s"][0])

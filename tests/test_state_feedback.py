@@ -101,7 +101,7 @@ def test_reduced_and_multibody_step_responses_agree(params, controller):
 
 
 def test_stuck_sensor_raises_the_diagnosis_within_50_ms(params):
-    scenario = build_scenario("stuck-sensor", params)
+    scenario = build_scenario("stuck-force-sensor-rising-demand", params)
     series = run_closed_loop(make_plant("mujoco", params, scenario), make_controller("state-feedback", params),
                              scenario)
     fault_s = scenario.faults[0].time_s

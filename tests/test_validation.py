@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from ewb_mj.studies.report import write_report
-from ewb_mj.studies.validation import CampaignConfig, fit_percent, run_campaign
+from ewb_mj.studies.validation import ValidationConfig, fit_percent, run_validation
 
 
 @pytest.fixture(scope="module")
@@ -106,8 +106,8 @@ def test_fit_definition():
     assert fit_percent(y, np.full_like(y, y.mean())) == pytest.approx(0.0)
 
 
-def _tiny() -> CampaignConfig:
-    return CampaignConfig(name="tiny", lin_forces_n=(10e3,), lin_mus=(0.4,), lin_directions=("forward",),
+def _tiny() -> ValidationConfig:
+    return ValidationConfig(name="tiny", lin_forces_n=(10e3,), lin_mus=(0.4,), lin_directions=("forward",),
                           lin_laws=("linear",), chirp_cases=(), chirp_duration_s=1.0, controllers=("state-feedback",),
                           closed_scenarios=(("step", "forward"),), region_forces_n=(), region_directions=(),
                           region_controller="state-feedback", nonlinear_controllers=(),
@@ -116,8 +116,8 @@ def _tiny() -> CampaignConfig:
 
 def test_campaign_is_reproducible(params, tmp_path):
     cfg = _tiny()
-    first = run_campaign(params, cfg, workers=2)
-    second = run_campaign(params, cfg, workers=1)
+    first = run_validation(params, cfg, workers=2)
+    second = run_validation(params, cfg, workers=1)
     a = write_report(first, tmp_path / "a", "tiny")
     b = write_report(second, tmp_path / "b", "tiny")
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)

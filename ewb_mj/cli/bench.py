@@ -26,6 +26,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controllers", default=None, metavar="NAME,...", help="controllers (default: all)")
     p.add_argument("--threads", type=int, default=None, help="threads of the batched plant (default: CPU count)")
     p.add_argument("--out", type=Path, default=None, metavar="FILE.json", help="also write the JSON here")
+    p.add_argument("--profile", type=Path, default=None, metavar="FILE.txt",
+                   help="instead: a pyinstrument profile of one Python-loop run of the step scenario")
+    p.add_argument("--profile-controller", default="cascaded", metavar="NAME", help="the profile's controller")
+    p.add_argument("--profile-batch", type=int, default=1, metavar="N", help="the profile's batch size")
+    p.add_argument("--profile-duration", type=float, default=0.2, metavar="S", help="the profile's simulated time, s")
     add_params_options(p)
     p.set_defaults(func=run)
 
@@ -56,6 +61,20 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--controllers: unknown {', '.join(unknown)}; known: {', '.join(CONTROLLER_NAMES)}")
     if args.out is not None and not args.out.parent.is_dir():
         raise UsageError(f"--out: {args.out.parent} is not a directory")
+    if args.profile is not None:
+        from ewb_mj.studies.bench import profile_closed_loop
+
+        if args.profile_controller not in CONTROLLER_NAMES:
+            raise UsageError(f"--profile-controller: unknown {args.profile_controller}; known: "
+                             f"{', '.join(CONTROLLER_NAMES)}")
+        if args.profile_batch < 1 or not (args.profile_duration > 0 and args.profile_duration <= 60):
+            raise UsageError("--profile-batch must be >= 1 and --profile-duration in (0, 60] s")
+        if not args.profile.parent.is_dir():
+            raise UsageError(f"--profile: {args.profile.parent} is not a directory")
+        text = profile_closed_loop(params, args.profile_controller, args.profile_batch, args.profile_duration)
+        write_atomic(args.profile, text)
+        sys.stdout.write(text)
+        return 0
     result = run_benchmark(quick=args.quick, repeats=args.repeats, controllers=controllers, batch_sizes=sizes,
                            nthread=args.threads, params=params)
     text = dumps(result) + "\n"

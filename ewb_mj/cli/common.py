@@ -42,6 +42,18 @@ def plant_option(value: str) -> str:
     raise argparse.ArgumentTypeError(f"must be multibody or reduced, got {value!r}")
 
 
+def scenario_option(value: str) -> str:
+    """``--scenario`` as an argparse type: an earlier scenario name still works, with a
+    one-line notice on stderr (:data:`ewb_mj.loop.scenarios.DEPRECATED_SCENARIO_NAMES`)."""
+    from ewb_mj.loop.scenarios import DEPRECATED_SCENARIO_NAMES
+
+    if value in DEPRECATED_SCENARIO_NAMES:
+        new = DEPRECATED_SCENARIO_NAMES[value]
+        sys.stderr.write(f"ewb-mj: note: scenario {value} is now {new}\n")
+        return new
+    return value
+
+
 def choices_epilog() -> str:
     """The scenarios and the controllers with a line each, for a command's ``--help``."""
     from ewb_mj.controllers import CONTROLLER_DESCRIPTIONS

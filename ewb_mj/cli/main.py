@@ -27,11 +27,13 @@ __all__ = ["main", "COMMAND_MODULES", "Interrupted", "interrupt_signals"]
 COMMAND_MODULES = (
     "ewb_mj.cli.params",
     "ewb_mj.cli.statics",
+    "ewb_mj.cli.statics_table",
     "ewb_mj.cli.build",
     "ewb_mj.cli.validate",
     "ewb_mj.cli.design",
     "ewb_mj.cli.scenario_table",
     "ewb_mj.cli.view",
+    "ewb_mj.cli.record_demo",
     "ewb_mj.cli.simulate",
     "ewb_mj.cli.figures",
     "ewb_mj.cli.sweep",

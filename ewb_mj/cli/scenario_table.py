@@ -19,7 +19,8 @@ from ewb_mj.cli.common import (
 
 SCENARIOS = (("step", "forward"), ("step-40kN", "forward"), ("step-40kN", "backward"), ("steps-1-5-1kN", "forward"),
              ("ramp-15kN", "forward"), ("mu-sweep", "forward"), ("reversal", "forward"), ("fade", "forward"),
-             ("stop", "forward"), ("stuck-sensor", "forward"), ("park", "forward"), ("stop-and-hold", "forward"))
+             ("stop", "forward"), ("stuck-force-sensor-rising-demand", "forward"), ("park", "forward"),
+             ("stop-and-hold", "forward"))
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -40,6 +40,7 @@ from ewb_mj.cli.common import (
     params_from_args,
     plant_option,
     prepare_out_dir,
+    scenario_option,
     write_atomic,
 )
 from ewb_mj.loop.scenarios import (
@@ -66,7 +67,7 @@ DIVERGED_EXIT_CODE = 3
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run one closed-loop scenario; write timeseries.csv and summary.json",
                        epilog=choices_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", required=True, help="the scenario (listed below)")
+    p.add_argument("--scenario", required=True, type=scenario_option, help="the scenario (listed below)")
     p.add_argument("--controller", default="cascaded", help="the controller (listed below; default cascaded)")
     p.add_argument("--plant", type=plant_option, default="multibody",
                    help="multibody (the MuJoCo model, default) | reduced (the paper's state-space model)")

@@ -22,6 +22,7 @@ from ewb_mj.cli.common import (
     params_from_args,
     plant_option,
     prepare_out_dir,
+    scenario_option,
 )
 from ewb_mj.studies.sweep import BACKENDS, PLANTS, CampaignSpec, parse_range, parse_set, run_campaign, validate
 
@@ -31,7 +32,7 @@ __all__ = ["register", "run", "spec_from_args"]
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="robustness campaign: a grid of closed-loop runs; write results.csv and a map",
                        epilog=choices_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", required=True, help="scenario with a constant mu, e.g. step")
+    p.add_argument("--scenario", required=True, type=scenario_option, help="scenario with a constant mu, e.g. step")
     p.add_argument("--controller", required=True, help="controller registry name")
     p.add_argument("--mu", required=True, metavar="START:STOP:COUNT", help="friction coefficients (0 to 1.5)")
     p.add_argument("--stiffness-scale", default="1", metavar="START:STOP:COUNT",

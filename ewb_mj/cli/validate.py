@@ -38,7 +38,7 @@ def _record_representative(params, path: Path) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ewb_mj.studies.report import write_report
-    from ewb_mj.studies.validation import full_config, run_campaign
+    from ewb_mj.studies.validation import full_config, run_validation
 
     params = params_from_args(args)
     if args.workers < 1:
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
 
         return tqdm(iterable, total=total, unit="case", desc=f"validate ({cfg.name})")
 
-    results = run_campaign(params, cfg, progress=progress, workers=args.workers)
+    results = run_validation(params, cfg, progress=progress, workers=args.workers)
     recording = None
     if not args.no_rerun:
         recording = _record_representative(params, out / "representative.rrd")

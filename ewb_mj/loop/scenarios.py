@@ -21,7 +21,8 @@ import numpy as np
 
 from ewb_mj.model.params import BrakeParameters
 
-__all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "PLANT_KINDS", "FAULT_SCENARIO_NAMES",
+__all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "DEPRECATED_SCENARIO_NAMES", "PLANT_KINDS",
+           "FAULT_SCENARIO_NAMES",
            "STANDSTILL_SCENARIO_NAMES", "SCENARIO_DESCRIPTIONS",
            "build_scenario", "FAULT_KINDS", "DIRECTIONS"]
 
@@ -222,15 +223,21 @@ class Scenario:
         }
 
 
-#: Fault scenarios of the brake itself (``sensor-stuck`` is ``stuck-sensor`` under the common prefix).
-FAULT_SCENARIO_NAMES = ("power-loss", "power-loss-failsafe", "sensor-stuck", "sensor-noisy", "encoder-dropout",
-                        "current-limit", "mu-jump")
+#: Fault scenarios of the brake itself, each named as its fault kind (``stuck-force-sensor`` is
+#: ``stuck-force-sensor-rising-demand`` under the common prefix).
+FAULT_SCENARIO_NAMES = ("power-loss", "power-loss-failsafe", "stuck-force-sensor", "noisy-force-sensor",
+                        "encoder-dropout", "current-limit", "mu-jump")
 
 #: Scenarios at standstill: they need friction with stick (the multibody plant).
 STANDSTILL_SCENARIO_NAMES = ("park", "park-unpowered", "stop-and-hold")
 
 SCENARIO_NAMES = ("step", "step-40kN", "steps-1-5-1kN", "ramp-15kN", "mu-sweep", "reversal", "fade", "stop",
-                  "stuck-sensor", *FAULT_SCENARIO_NAMES, *STANDSTILL_SCENARIO_NAMES)
+                  "stuck-force-sensor-rising-demand", *FAULT_SCENARIO_NAMES, *STANDSTILL_SCENARIO_NAMES)
+
+#: Earlier scenario names -> today's (each fault scenario is now named as its fault kind);
+#: still taken, the command line says so in one line.
+DEPRECATED_SCENARIO_NAMES = {"stuck-sensor": "stuck-force-sensor-rising-demand", "sensor-stuck": "stuck-force-sensor",
+                             "sensor-noisy": "noisy-force-sensor"}
 
 #: One line per scenario, for ``--help`` (the built scenario's ``description`` has its numbers).
 SCENARIO_DESCRIPTIONS = {
@@ -242,11 +249,11 @@ SCENARIO_DESCRIPTIONS = {
     "reversal": "force held while the wheel reverses at 0.4 to 0.5 s",
     "fade": "20 kN while mu fades from 0.4 to 0.15",
     "stop": "stop of the rig inertia from 100 km/h with 25 kN (free disc)",
-    "stuck-sensor": "the force sensor freezes at 0.3 s and the demand rises by half",
+    "stuck-force-sensor-rising-demand": "the force sensor freezes at 0.3 s and the demand rises by half",
     "power-loss": "20 kN; the supply drops to 0 V at 0.25 s (--fail-safe: release)",
     "power-loss-failsafe": "power-loss with the fail-safe release",
-    "sensor-stuck": "stuck-sensor under the fault scenarios' common prefix",
-    "sensor-noisy": "10 kN; the force sensor's noise rises to 4 x nominal at 0.25 s",
+    "stuck-force-sensor": "stuck-force-sensor-rising-demand under the fault scenarios' common prefix",
+    "noisy-force-sensor": "10 kN; the force sensor's noise rises to 4 x nominal at 0.25 s",
     "encoder-dropout": "10 kN; the motor angle reading freezes for 20 ms at 0.25 s",
     "current-limit": "20 kN step (ABS mode) with the current limit halved",
     "mu-jump": "10 kN; mu steps to 1 at 0.25 s and back 0.15 s later",
@@ -286,7 +293,7 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
         and ``fade`` set their own).
     direction : ``"forward"`` or ``"backward"`` (``reversal``: the initial one).
     demand_n : demand of ``step`` (default 10 kN), and of ``reversal``, ``fade``,
-        ``stop``, ``mu-sweep`` and ``stuck-sensor`` when given.
+        ``stop``, ``mu-sweep`` and ``stuck-force-sensor-rising-demand`` when given.
     duration_s : override the scenario's duration, s.
     fail_safe : model the fail-safe release on power loss (``power-loss``; the
         same as ``power-loss-failsafe``).
@@ -307,6 +314,7 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
     ``T_FAULT_S`` the fault strikes (``current-limit``: the controller's current
     limit is halved for the whole run, and the step is 20 kN in the ABS mode).
     """
+    name = DEPRECATED_SCENARIO_NAMES.get(name, name)
     if name not in SCENARIO_NAMES:
         raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)}")
     if direction not in DIRECTIONS:
@@ -386,10 +394,10 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
     if name in STANDSTILL_SCENARIO_NAMES:
         return _standstill_scenario(name, params, mu, direction, demand_n, duration_s, load_torque_nm, common)
 
-    if name in FAULT_SCENARIO_NAMES and name != "sensor-stuck":
+    if name in FAULT_SCENARIO_NAMES and name != "stuck-force-sensor":
         return _fault_scenario(name, params, mu, direction, demand_n, duration_s, fail_safe, bench, common)
 
-    # stuck-sensor (sensor-stuck)
+    # stuck-force-sensor-rising-demand (stuck-force-sensor)
     force = demand_n if demand_n is not None else 10e3
     dur = duration_s or 0.45
     t_fault = 0.3
@@ -453,7 +461,7 @@ NOMINAL_CURRENT_LIMIT_A = 80.0
 
 def _fault_scenario(name: str, params: BrakeParameters, mu: float, direction: str, demand_n: float | None,
                     duration_s: float | None, fail_safe: bool, bench: Profile, common: dict) -> Scenario:
-    """The fault scenarios other than ``sensor-stuck`` (see :func:`build_scenario`)."""
+    """The fault scenarios other than ``stuck-force-sensor`` (see :func:`build_scenario`)."""
     t_f = T_FAULT_S
     if name in ("power-loss", "power-loss-failsafe"):
         force = demand_n if demand_n is not None else 20e3
@@ -469,7 +477,7 @@ def _fault_scenario(name: str, params: BrakeParameters, mu: float, direction: st
     dur = duration_s or 0.45
     base = {"duration_s": dur, "mu": Profile.constant(mu), "disc_speed_rad_s": bench, "trajectory_mode": "comfort",
             "step_time_s": T_STEP_S, "step_to_n": force, "hold_window_s": (T_STEP_S, t_f), **common}
-    if name == "sensor-noisy":
+    if name == "noisy-force-sensor":
         return Scenario(name=name, description=f"{force / 1e3:g} kN; at {t_f:g} s the force sensor's noise rises to "
                                                f"0.4 % of range (4 x nominal)",
                         demand_n=_step(force), faults=(Fault(t_f, "noisy-force-sensor", value=4.0),), **base)

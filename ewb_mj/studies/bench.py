@@ -48,7 +48,7 @@ import numpy as np
 
 from ewb_mj.model.params import BrakeParameters, nominal_parameters
 
-__all__ = ["run_benchmark", "format_table", "CONTROLLERS", "BATCH_SIZES"]
+__all__ = ["run_benchmark", "format_table", "profile_closed_loop", "CONTROLLERS", "BATCH_SIZES"]
 
 CONTROLLERS = ("cascaded", "state-feedback", "state-feedback-no-pi", "hybrid")
 BATCH_SIZES = (1, 16, 64, 256)
@@ -403,3 +403,25 @@ def format_table(r: dict) -> str:
             lines.append(f"a {s['duration_s']:g} s multibody run from the shell: {s['wall_s']:.2f} s; bare mj_step "
                          f"{s['bare_s']:.2f} s; target 1.3 x bare + 0.5 s = {s['target_s']:.2f} s")
     return "\n".join(lines) + "\n"
+
+
+def profile_closed_loop(p: BrakeParameters, controller: str, batch: int, duration_s: float) -> str:
+    """Text profile (pyinstrument) of one closed-loop step-scenario run in the Python loop: on
+    :class:`~ewb_mj.plants.multibody.MujocoPlant` for one simulation (``native=False``; the
+    compiled loop would show as one frame), on the batched plant for a batch."""
+    from pyinstrument import Profiler
+
+    from ewb_mj.controllers import make_controller
+    from ewb_mj.loop.runner import run_closed_loop
+    from ewb_mj.plants.batched import BatchMujocoPlant
+    from ewb_mj.plants.multibody import MujocoPlant
+
+    scenario = _scenario(p, duration_s, batch)
+    plant = BatchMujocoPlant(p, batch) if batch > 1 else MujocoPlant(p)
+    ctrl = make_controller(controller, p)
+    run_closed_loop(plant, ctrl, scenario, duration_s=0.01, native=False)  # warm up
+    prof = Profiler(interval=0.0002)
+    prof.start()
+    run_closed_loop(plant, ctrl, scenario, native=False)
+    prof.stop()
+    return prof.output_text(unicode=False, color=False)

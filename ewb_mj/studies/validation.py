@@ -40,7 +40,7 @@ from ewb_mj.plants.multibody import SimulationDiverged
 from ewb_mj.studies.linearise import SCREW_BRANCHES, linearise_multibody, screw_branch_efficiency
 from ewb_mj.studies.metrics import timeseries_csv
 
-__all__ = ["CampaignConfig", "quick_config", "full_config", "fit_percent", "run_campaign",
+__all__ = ["ValidationConfig", "quick_config", "full_config", "fit_percent", "run_validation",
            "compare_linearisation", "open_loop_chirp", "closed_loop_case", "frequency_response"]
 
 CONTROLLERS = ("cascaded", "state-feedback", "state-feedback-no-pi", "hybrid")
@@ -48,7 +48,7 @@ FIT_SIGNALS = (("clamp_force_n", "force"), ("motor_angle_rad", "angle"), ("motor
 
 
 @dataclass(frozen=True)
-class CampaignConfig:
+class ValidationConfig:
     """What a campaign runs (SI units)."""
 
     name: str
@@ -69,9 +69,9 @@ class CampaignConfig:
     extra: dict = field(default_factory=dict)
 
 
-def quick_config() -> CampaignConfig:
+def quick_config() -> ValidationConfig:
     """The ``--quick`` campaign: under 2 minutes on a 2-core machine."""
-    return CampaignConfig(
+    return ValidationConfig(
         name="quick",
         lin_forces_n=(10e3,),
         lin_mus=(0.0, 0.4, 1.0),
@@ -89,9 +89,9 @@ def quick_config() -> CampaignConfig:
     )
 
 
-def full_config() -> CampaignConfig:
+def full_config() -> ValidationConfig:
     """The full campaign of the issue (about 10 to 15 minutes on 2 cores)."""
-    return CampaignConfig(
+    return ValidationConfig(
         name="full",
         lin_forces_n=(2e3, 10e3, 20e3, 40e3, 80e3),
         lin_mus=(0.0, 0.2, 0.4, 0.6, 0.8, 1.0),
@@ -294,7 +294,7 @@ def closed_loop_case(p: BrakeParameters, controller: str, scenario_name: str, di
 
 
 # --- the campaign ---------------------------------------------------------------------------
-def _cases(p: BrakeParameters, cfg: CampaignConfig) -> list[tuple[str, tuple, dict]]:
+def _cases(p: BrakeParameters, cfg: ValidationConfig) -> list[tuple[str, tuple, dict]]:
     """Every case as ``(function name, args, kwargs)``, in report order."""
     base = baseline_parameters(p)
     cases: list[tuple[str, tuple, dict]] = []
@@ -351,7 +351,7 @@ def _run_case(item: tuple[str, tuple, dict]) -> list[dict]:
     return result if isinstance(result, list) else [result]
 
 
-def run_campaign(p: BrakeParameters, cfg: CampaignConfig, progress: Callable[[Iterable], Iterable] | None = None,
+def run_validation(p: BrakeParameters, cfg: ValidationConfig, progress: Callable[[Iterable], Iterable] | None = None,
                  workers: int | None = None) -> list[dict]:
     """Run every case (in worker processes) and return the results in case order."""
     cases = _cases(p, cfg)

@@ -1,6 +1,6 @@
 """The standstill figures of docs/standstill.md: park, unpowered park, stop-and-hold, stall.
 
-Run: ``.venv/bin/python bench/standstill_checks.py`` (about 1 minute). Prints one
+Run: ``.venv/bin/python docs/standstill_checks.py`` (about 1 minute). Prints one
 line per case with the numbers the issue's checks read.
 """
 
