@@ -35,7 +35,15 @@
     <mesh name="spindle" file="spindle.stl"/>
     <mesh name="nut" file="nut.stl"/>
     <mesh name="rod" file="rod.stl"/>
-    <material name="steel" rgba="0.55 0.57 0.6 1"/>
+    <material name="disc" rgba="0.5882 0.5961 0.6275 1"/>
+    <material name="caliper" rgba="0.3529 0.4314 0.7843 0.4314"/>
+    <material name="ramp" rgba="0.902 0.549 0.1569 1"/>
+    <material name="wedge" rgba="0.2353 0.7059 0.3529 1"/>
+    <material name="pad_inner" rgba="0.4706 0.2941 0.1961 1"/>
+    <material name="pad_outer" rgba="0.4706 0.2941 0.1961 1"/>
+    <material name="spindle" rgba="0.7843 0.7843 0.8039 1"/>
+    <material name="nut" rgba="0.8627 0.7843 0.2353 1"/>
+    <material name="rod" rgba="0.8235 0.2353 0.2353 1"/>
   </asset>
 
   <worldbody>
@@ -46,7 +54,7 @@
       <inertial pos="0 0 0" mass="8" diaginertia="0.0549726667 0.1089 0.0549726667"/>
       <joint name="disc_rotation" type="hinge" axis="0 1 0"/>
       <geom class="collision" name="disc_collision" type="cylinder" size="0.165 0.014" zaxis="0 1 0"/>
-      <geom class="visual" name="disc_visual" mesh="disc" material="steel"/>
+      <geom class="visual" name="disc_visual" mesh="disc" material="disc"/>
     </body>
 
     <!-- Floating caliper on its guide pins (slide along the disc axis), centred
@@ -54,11 +62,11 @@
     <body name="caliper" pos="0 0 0.14" childclass="ewb">
       <joint name="caliper_guide" type="slide" axis="0 1 0" damping="2000"/>
       <inertial pos="0 0 0" mass="3" diaginertia="0.01 0.01 0.01"/>
-      <geom class="visual" name="caliper_visual" mesh="caliper"/>
+      <geom class="visual" name="caliper_visual" mesh="caliper" material="caliper"/>
       <!-- Double ramp: two flanks at +-alpha = 20 deg. -->
       <geom class="collision" name="ramp_forward" type="box" size="0.014 0.004 0.014" pos="0.014824339 -0.0501819818 0" euler="0 0 0.34906585"/>
       <geom class="collision" name="ramp_backward" type="box" size="0.014 0.004 0.014" pos="-0.014824339 -0.0501819818 0" euler="0 0 -0.34906585"/>
-      <geom class="visual" name="ramp_visual" mesh="ramp"/>
+      <geom class="visual" name="ramp_visual" mesh="ramp" material="ramp"/>
 
       <!-- Outer pad on the compliant bridge: the bridge's spring law is the
            caliper stiffness (linear caliper: F = 45000000 d). -->
@@ -68,7 +76,7 @@
         <!-- The pad's resultant normal force acts through one sphere at r_eff. -->
         <geom class="collision" name="pad_outer_contact" type="sphere" size="0.004" pos="0 0.004 0"/>
         <site name="pad_outer_touch" type="sphere" size="0.006" pos="0 0.004 0"/>
-        <geom class="visual" name="pad_outer_visual" mesh="pad_outer"/>
+        <geom class="visual" name="pad_outer_visual" mesh="pad_outer" material="pad_outer"/>
       </body>
 
       <!-- Wedge (with inner pad and backing plate) on the double ramp: free in
@@ -78,12 +86,12 @@
         <joint name="wedge_y" type="slide" axis="0 1 0"/>
         <inertial pos="0 -0.0385 0" mass="0.5" diaginertia="1e-4 1e-4 1e-4"/>
         <geom class="collision" name="roller" type="capsule" size="0.005 0.012" pos="0 -0.046 0"/>
-        <geom class="visual" name="wedge_visual" mesh="wedge"/>
+        <geom class="visual" name="wedge_visual" mesh="wedge" material="wedge"/>
         <body name="pad_inner" pos="0 -0.014 0">
           <!-- Massless: the pad's mass is part of m_W. -->
           <geom class="collision" name="pad_inner_contact" type="sphere" size="0.004" pos="0 -0.004 0"/>
           <site name="pad_inner_touch" type="sphere" size="0.006" pos="0 -0.004 0"/>
-          <geom class="visual" name="pad_inner_visual" mesh="pad_inner"/>
+          <geom class="visual" name="pad_inner_visual" mesh="pad_inner" material="pad_inner"/>
         </body>
       </body>
 
@@ -92,18 +100,18 @@
       <body name="spindle" pos="-0.0716830941 -0.0608111079 0">
         <joint name="spindle_rotation" type="hinge" axis="0.939692621 0.342020143 0" armature="1.5e-05" damping="0.0001" frictionloss="0" solreffriction="-1e10 -2e7" solimpfriction="0.99 0.99 0.001 0.5 2"/>
         <inertial pos="0 0 0" mass="0.2" diaginertia="1e-9 1e-9 1e-9"/>
-        <geom class="visual" name="spindle_visual" mesh="spindle" material="steel"/>
+        <geom class="visual" name="spindle_visual" mesh="spindle" material="spindle"/>
       </body>
       <body name="nut" pos="-0.0434923155 -0.0505505036 0">
         <joint name="nut_travel" type="slide" axis="0.939692621 0.342020143 0"/>
         <inertial pos="0 0 0" mass="0.05" diaginertia="1e-6 1e-6 1e-6"/>
-        <geom class="visual" name="nut_visual" mesh="nut"/>
+        <geom class="visual" name="nut_visual" mesh="nut" material="nut"/>
         <!-- Jointed rod, l_rod = 0.025 m: hinge at the nut here, hinge at the
              wedge through the connect equality (closes nut - rod - wedge). -->
         <body name="rod">
           <joint name="rod_swing" type="hinge" axis="0 0 1"/>
           <inertial pos="0.0117461578 0.00427525179 0" mass="0.02" diaginertia="1e-7 1e-7 1e-7"/>
-          <geom class="visual" name="rod_visual" mesh="rod" material="steel"/>
+          <geom class="visual" name="rod_visual" mesh="rod" material="rod"/>
         </body>
       </body>
     </body>

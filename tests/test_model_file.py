@@ -49,3 +49,16 @@ def test_wedge_angle_changes_the_flanks(params):
     mujoco.mj_forward(model, data)
     x_axis = data.geom_xmat[model.geom("ramp_forward").id].reshape(3, 3)[:, 0]
     assert np.degrees(math.atan2(x_axis[1], x_axis[0])) == pytest.approx(15.0, abs=1e-6)
+
+
+def test_visual_parts_carry_the_docs_colours():
+    """Each part's visual geom has its own material, in the colour of the renders and of the
+    Rerun scene (geometry.PART_COLOURS), so MuJoCo's viewer shows what the docs show."""
+    from ewb_mj.model.geometry import MESH_NAMES, PART_COLOURS
+
+    model = mujoco.MjModel.from_xml_path(str(REPO_ROOT / "models" / "scene.xml"))
+    for name in MESH_NAMES:
+        geom = model.geom(f"{name}_visual")
+        material = geom.matid[0]
+        assert model.material(material).name == name
+        np.testing.assert_allclose(model.mat_rgba[material], np.array(PART_COLOURS[name]) / 255.0, atol=1e-4)

@@ -61,7 +61,13 @@ import rerun as rr
 import rerun.blueprint as rrb
 import trimesh
 
-from ewb_mj.model.geometry import RAMP_HALF_LENGTH_M, RAMP_HALF_THICKNESS_M, ROLLER_RADIUS_M, caliper_geometry
+from ewb_mj.model.geometry import (
+    PART_COLOURS,
+    RAMP_HALF_LENGTH_M,
+    RAMP_HALF_THICKNESS_M,
+    ROLLER_RADIUS_M,
+    caliper_geometry,
+)
 from ewb_mj.model.meshes import part_meshes
 from ewb_mj.model.params import BrakeParameters
 
@@ -97,17 +103,6 @@ MESH_ENTITIES: dict[str, tuple[str, str]] = {
     "rod": ("rod", "world/rod/mesh"),
 }
 
-PART_COLOURS: dict[str, tuple[int, int, int, int]] = {
-    "disc": (150, 152, 160, 255),
-    "caliper": (90, 110, 200, 110),
-    "ramp": (230, 140, 40, 255),
-    "wedge": (60, 180, 90, 255),
-    "pad_inner": (120, 75, 50, 255),
-    "pad_outer": (120, 75, 50, 255),
-    "spindle": (200, 200, 205, 255),
-    "nut": (220, 200, 60, 255),
-    "rod": (210, 60, 60, 255),
-}
 
 #: Signal name -> plot label (with unit). Names not listed are plotted under their own name.
 SIGNAL_LABELS: dict[str, str] = {

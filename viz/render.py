@@ -28,11 +28,12 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ewb_mj.model.geometry import PART_COLOURS  # noqa: E402
 from ewb_mj.model.meshes import write_meshes  # noqa: E402
 from ewb_mj.model.mjcf import caliper_mjcf  # noqa: E402
 from ewb_mj.model.params import BrakeParameters, nominal_parameters  # noqa: E402
 from ewb_mj.viz.readback import read_column  # noqa: E402
-from ewb_mj.viz.recorder import MESH_ENTITIES, PART_COLOURS, exaggerated_poses, released_positions  # noqa: E402
+from ewb_mj.viz.recorder import MESH_ENTITIES, exaggerated_poses, released_positions  # noqa: E402
 
 __all__ = ["render_model_png", "render_recording_png", "visual_model", "compose_png", "recorded_poses", "CAMERAS"]
 

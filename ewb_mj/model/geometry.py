@@ -28,6 +28,18 @@ from ewb_mj.model.params import BrakeParameters
 
 #: Visual meshes, one per part, written by :mod:`ewb_mj.model.meshes`.
 MESH_NAMES = ("disc", "caliper", "ramp", "wedge", "pad_inner", "pad_outer", "spindle", "nut", "rod")
+#: Each part's colour, RGBA 0-255: the MJCF's materials, the Rerun scene and the docs' renders.
+PART_COLOURS: dict[str, tuple[int, int, int, int]] = {
+    "disc": (150, 152, 160, 255),
+    "caliper": (90, 110, 200, 110),
+    "ramp": (230, 140, 40, 255),
+    "wedge": (60, 180, 90, 255),
+    "pad_inner": (120, 75, 50, 255),
+    "pad_outer": (120, 75, 50, 255),
+    "spindle": (200, 200, 205, 255),
+    "nut": (220, 200, 60, 255),
+    "rod": (210, 60, 60, 255),
+}
 
 __all__ = ["CaliperGeometry", "caliper_geometry", "rod_nut_travel_m", "rod_transmission"]
 

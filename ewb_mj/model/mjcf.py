@@ -31,6 +31,7 @@ from ewb_mj.model.geometry import (
     MESH_NAMES,
     PAD_CONTACT_RADIUS_M,
     PAD_THICKNESS_M,
+    PART_COLOURS,
     RAMP_HALF_LENGTH_M,
     RAMP_HALF_THICKNESS_M,
     RAMP_HALF_WIDTH_M,
@@ -156,7 +157,10 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
         w("  <asset>")
         for name in MESH_NAMES:
             w(f'    <mesh name="{name}" file="{name}.stl"/>')
-        w('    <material name="steel" rgba="0.55 0.57 0.6 1"/>')
+        # The parts' colours (geometry.PART_COLOURS): the viewer shows what the docs' renders show.
+        for name in MESH_NAMES:
+            rgba = " ".join(_n(round(c / 255.0, 4)) for c in PART_COLOURS[name])
+            w(f'    <material name="{name}" rgba="{rgba}"/>')
         w("  </asset>")
         w("")
     w("  <worldbody>")
@@ -174,7 +178,7 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
         f'      <geom class="collision" name="disc_collision" type="cylinder" size="{_v(r_disc, t2)}" zaxis="0 1 0"/>'
     )
     if vis:
-        w('      <geom class="visual" name="disc_visual" mesh="disc" material="steel"/>')
+        w('      <geom class="visual" name="disc_visual" mesh="disc" material="disc"/>')
     w("    </body>")
     w("")
     w("    <!-- Floating caliper on its guide pins (slide along the disc axis), centred")
@@ -186,7 +190,7 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     )
     w(f'      <inertial pos="0 0 0" mass="{_n(p.caliper_mass_kg)}" diaginertia="0.01 0.01 0.01"/>')
     if vis:
-        w('      <geom class="visual" name="caliper_visual" mesh="caliper"/>')
+        w('      <geom class="visual" name="caliper_visual" mesh="caliper" material="caliper"/>')
     w(f"      <!-- Double ramp: two flanks at +-alpha = {_n(math.degrees(a))} deg. -->")
     w(
         f'      <geom class="collision" name="ramp_forward" type="box" size="{ramp_size}"'
@@ -197,7 +201,7 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
         f' pos="{_v(rb[0], rb[1], 0)}" euler="0 0 {_n(-a)}"/>'
     )
     if vis:
-        w('      <geom class="visual" name="ramp_visual" mesh="ramp"/>')
+        w('      <geom class="visual" name="ramp_visual" mesh="ramp" material="ramp"/>')
     w("")
     w("      <!-- Outer pad on the compliant bridge: the bridge's spring law is the")
     w(f"           caliper stiffness ({law_comment}). -->")
@@ -215,7 +219,7 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     )
     w(f'        <site name="pad_outer_touch" type="sphere" size="{touch_size}" pos="0 {_n(PAD_CONTACT_RADIUS_M)} 0"/>')
     if vis:
-        w('        <geom class="visual" name="pad_outer_visual" mesh="pad_outer"/>')
+        w('        <geom class="visual" name="pad_outer_visual" mesh="pad_outer" material="pad_outer"/>')
     w("      </body>")
     w("")
     w("      <!-- Wedge (with inner pad and backing plate) on the double ramp: free in")
@@ -230,7 +234,7 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
         f' pos="{_v(rc[0], rc[1], 0)}"/>'
     )
     if vis:
-        w('        <geom class="visual" name="wedge_visual" mesh="wedge"/>')
+        w('        <geom class="visual" name="wedge_visual" mesh="wedge" material="wedge"/>')
     w(f'        <body name="pad_inner" pos="0 {_n(pad_inner_y)} 0">')
     w("          <!-- Massless: the pad's mass is part of m_W. -->")
     w(
@@ -240,7 +244,7 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     w(f'          <site name="pad_inner_touch" type="sphere" size="{touch_size}"'
       f' pos="0 {_n(-PAD_CONTACT_RADIUS_M)} 0"/>')
     if vis:
-        w('          <geom class="visual" name="pad_inner_visual" mesh="pad_inner"/>')
+        w('          <geom class="visual" name="pad_inner_visual" mesh="pad_inner" material="pad_inner"/>')
     w("        </body>")
     w("      </body>")
     w("")
@@ -254,13 +258,13 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
     )
     w('        <inertial pos="0 0 0" mass="0.2" diaginertia="1e-9 1e-9 1e-9"/>')
     if vis:
-        w('        <geom class="visual" name="spindle_visual" mesh="spindle" material="steel"/>')
+        w('        <geom class="visual" name="spindle_visual" mesh="spindle" material="spindle"/>')
     w("      </body>")
     w(f'      <body name="nut" pos="{_v(npin[0], npin[1], 0)}">')
     w(f'        <joint name="nut_travel" type="slide" axis="{_v(ax[0], ax[1], 0)}"/>')
     w(f'        <inertial pos="0 0 0" mass="{_n(p.nut_mass_kg)}" diaginertia="1e-6 1e-6 1e-6"/>')
     if vis:
-        w('        <geom class="visual" name="nut_visual" mesh="nut"/>')
+        w('        <geom class="visual" name="nut_visual" mesh="nut" material="nut"/>')
     w(f"        <!-- Jointed rod, l_rod = {_n(p.rod_length_m)} m: hinge at the nut here, hinge at the")
     w("             wedge through the connect equality (closes nut - rod - wedge). -->")
     w('        <body name="rod">')
@@ -270,7 +274,7 @@ def caliper_mjcf(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
         ' diaginertia="1e-7 1e-7 1e-7"/>'
     )
     if vis:
-        w('          <geom class="visual" name="rod_visual" mesh="rod" material="steel"/>')
+        w('          <geom class="visual" name="rod_visual" mesh="rod" material="rod"/>')
     w("        </body>")
     w("      </body>")
     w("    </body>")
