@@ -12,12 +12,13 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
-from scipy.signal import cont2discrete, place_poles
 
 from ewb_mj.model.params import BrakeParameters
+from ewb_mj.model.reduced import zoh_discretize
 
 __all__ = ["SpeedObserver", "CurrentLoop", "ObserverArrays", "CurrentLoopGains", "CurrentLoopArrays",
-           "observer_update", "current_loop_update", "OBSERVER_ROWS", "ANGLE_ROW", "SPEED_ROW", "LOAD_ROW"]
+           "observer_update", "current_loop_update", "observer_gain", "OBSERVER_ROWS", "ANGLE_ROW", "SPEED_ROW",
+           "LOAD_ROW"]
 
 #: Rows of the observer's state (shape (3, B)).
 OBSERVER_ROWS = ("motor_angle_rad", "motor_speed_rad_s", "load_torque_nm")
@@ -86,6 +87,26 @@ def current_loop_update(loop, demand_a, current_a, speed_rad_s, voltage_v):  # p
         voltage_v[b] = voltage
 
 
+def observer_gain(a: np.ndarray, c: np.ndarray, poles: np.ndarray) -> np.ndarray:
+    """The gain ``L`` (n, 1) that puts the eigenvalues of ``A - L C`` at ``poles``, for one
+    measured output (``c``: (1, n)): Ackermann's formula on the dual system, the unique
+    solution for a single output (as ``scipy.signal.place_poles`` finds it, without
+    importing ``scipy.signal``)."""
+    n = a.shape[0]
+    # Observability matrix [C; C A; ...; C A^(n-1)] and the desired characteristic polynomial at A.
+    rows = [c]
+    for _ in range(n - 1):
+        rows.append(rows[-1] @ a)
+    observability = np.vstack(rows)
+    coefficients = np.poly(poles)
+    phi = np.zeros_like(a)
+    for coef in coefficients:
+        phi = phi @ a + coef * np.eye(n)
+    unit = np.zeros((n, 1))
+    unit[-1, 0] = 1.0
+    return phi @ np.linalg.solve(observability, unit)
+
+
 class SpeedObserver:
     """Luenberger observer of motor angle, speed and load torque from encoder and current.
 
@@ -99,9 +120,9 @@ class SpeedObserver:
         a_c = np.array([[0.0, 1.0, 0.0], [0.0, -dm / j, 1.0 / j], [0.0, 0.0, 0.0]])
         b_c = np.array([[0.0], [k / j], [0.0]])
         c = np.array([[1.0, 0.0, 0.0]])
-        ad, bd, _, _, _ = cont2discrete((a_c, b_c, c, np.zeros((1, 1))), period_s, method="zoh")
+        ad, bd = zoh_discretize(a_c, b_c, period_s)
         poles = np.exp(-bandwidth_rad_s * period_s * np.array([1.0, 1.15, 1.3]))
-        gain = place_poles(ad.T, (c @ ad).T, poles).gain_matrix.T  # (3, 1)
+        gain = observer_gain(ad, c @ ad, poles)  # (3, 1)
         # Column layout (3, B): one column per simulation.
         self._ad, self._bd, self._gain = ad.copy(), bd[:, 0].copy(), gain[:, 0].copy()
         self.state = np.zeros((3, 0))

@@ -384,3 +384,40 @@ def test_a_run_shorter_than_one_control_period_is_refused(tmp_path, capsys, comm
     rc, err = _main([*command, "--out", str(out)], capsys)
     assert rc == 2 and "--duration" in _one_line(err)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["sweep", "--scenario", "step", "--controller", "cascaded", "--mu", "0:1:30000000", "--out", "S"],
+     "COUNT must be at most 1000000"),
+    (["sweep", "--scenario", "step", "--controller", "cascaded", "--mu", "0:1:200",
+      "--stiffness-scale", "0.5:1.5:100", "--out", "S"], "the grid has 20000 cases, more than --max-cases 10000"),
+    (["sweep", "--scenario", "step", "--controller", "cascaded", "--mu", "0.4", "--workers", "1000", "--out", "S"],
+     "--workers: must be in [1, 64]"),
+    (["simulate", "--scenario", "step", "--out", ""], "must not be empty"),
+    (["sweep", "--scenario", "step", "--controller", "cascaded", "--mu", "0.4", "--out", ""], "must not be empty"),
+])
+def test_runaway_grids_and_empty_outputs_are_refused_up_front(tmp_path, monkeypatch, capsys, argv, needle):
+    """Issue 15: a grid is counted before anything starts, workers are bounded, ``--out ''``
+    (the current directory) is refused; one line, exit 2, nothing written, within seconds."""
+    import time
+
+    monkeypatch.chdir(tmp_path)
+    t0 = time.perf_counter()
+    rc, err = _main(argv, capsys)
+    assert rc == 2 and needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert time.perf_counter() - t0 < 30
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_statics_that_does_not_settle_is_an_error(capsys, monkeypatch):
+    """Issue 15: figures that belong to no equilibrium are an error (exit 3, one line), in text
+    and in JSON; a tiny force that does settle is answered (about 0 N, not a stray 9.6 kN)."""
+    rc, err = _main(["statics", "--force", "1e-6", "--json"], capsys)
+    assert rc == 0, err
+    import ewb_mj.studies.statics as statics
+
+    real = statics.solve_statics
+    monkeypatch.setattr(statics, "solve_statics", lambda *a, **k: {**real(*a, **k), "settled": False})
+    for extra in ([], ["--json"]):
+        rc, err = _main(["statics", "--force", "5000", *extra], capsys)
+        assert rc == 3 and "did not settle at 5000 N" in err and len(err.strip().splitlines()) == 1

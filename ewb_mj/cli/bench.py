@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ewb_mj.cli.common import UsageError, add_params_options, params_from_args
+from ewb_mj.cli.common import UsageError, add_params_options, output_path, params_from_args
 from ewb_mj.files import dumps, write_atomic
 
 __all__ = ["register", "run"]
@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--batch-sizes", default=None, metavar="N,N,...", help="batch sizes (default 1,16,64,256)")
     p.add_argument("--controllers", default=None, metavar="NAME,...", help="controllers (default: all)")
     p.add_argument("--threads", type=int, default=None, help="threads of the batched plant (default: CPU count)")
-    p.add_argument("--out", type=Path, default=None, metavar="FILE.json", help="also write the JSON here")
+    p.add_argument("--out", type=output_path, default=None, metavar="FILE.json", help="also write the JSON here")
     p.add_argument("--profile", type=Path, default=None, metavar="FILE.txt",
                    help="instead: a pyinstrument profile of one Python-loop run of the step scenario")
     p.add_argument("--profile-controller", default="cascaded", metavar="NAME", help="the profile's controller")

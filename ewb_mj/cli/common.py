@@ -180,6 +180,14 @@ def params_from_args(args: argparse.Namespace) -> BrakeParameters:
     return _validated(changes, "--set" if sets else str(path) if path is not None else "parameters")
 
 
+def output_path(text: str) -> Path:
+    """An output path as an argparse type: refuses an empty one (which would mean the
+    current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must not be empty")
+    return Path(text)
+
+
 def prepare_out_dir(path: Path) -> Path:
     """Create an output directory, or fail with a one-line error if it is not writable."""
     path = Path(path)

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import io
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -26,6 +25,7 @@ from ewb_mj.cli.common import (
     PLANT_LABELS,
     UsageError,
     add_params_options,
+    output_path,
     params_from_args,
     plant_option,
     prepare_out_dir,
@@ -49,7 +49,7 @@ FIGURES: dict[int, tuple[str, str, str, str]] = {
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("figures", help="draw the paper's Figs. 14, 15, 16, 18, 19 as PNG")
-    p.add_argument("--out", type=Path, required=True, help="output directory for the PNG files")
+    p.add_argument("--out", type=output_path, required=True, help="output directory for the PNG files")
     p.add_argument("--plant", type=plant_option, default="multibody", help="multibody (default) | reduced")
     p.add_argument("--figures", default="14,15,16,18,19", help="comma-separated figure numbers")
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed")

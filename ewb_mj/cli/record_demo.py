@@ -7,7 +7,7 @@ import argparse
 import math
 from pathlib import Path
 
-from ewb_mj.cli.common import UsageError, add_params_options, finite_float, params_from_args
+from ewb_mj.cli.common import UsageError, add_params_options, finite_float, output_path, params_from_args
 
 __all__ = ["register", "run_record_demo"]
 
@@ -15,7 +15,7 @@ __all__ = ["register", "run_record_demo"]
 def register(sub: argparse._SubParsersAction) -> None:
     d = sub.add_parser("record-demo", help="record a short multibody run as a Rerun recording (.rrd)")
     d.add_argument("--direction", default="forward", help="forward | backward braking (wedge to +x | -x)")
-    d.add_argument("--out", metavar="FILE.rrd", type=Path, help="recording to write (required unless --spawn)")
+    d.add_argument("--out", metavar="FILE.rrd", type=output_path, help="recording to write (required unless --spawn)")
     d.add_argument("--duration", type=finite_float, default=1.0, help="simulated time, s (0 to 60)")
     d.add_argument("--exaggeration", type=finite_float, default=20.0,
                    help="factor on the parts' translations in the 3-D scene (1 = true scale)")

@@ -11,6 +11,7 @@ from ewb_mj.cli.common import (
     add_params_options,
     choices_epilog,
     dumps,
+    output_path,
     params_from_args,
     plant_option,
     prepare_out_dir,
@@ -26,7 +27,7 @@ SCENARIOS = (("step", "forward"), ("step-40kN", "forward"), ("step-40kN", "backw
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("scenario-table", help="metrics of every scenario per controller (markdown + JSON)",
                        epilog=choices_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path("out/scenarios"), help="directory for scenarios.md/.json")
+    p.add_argument("--out", type=output_path, default=Path("out/scenarios"), help="directory for scenarios.md/.json")
     p.add_argument("--plant", type=plant_option, default="multibody", help="multibody (default) | reduced")
     p.add_argument("--controller", action="append", default=None, help="controller(s); default: all")
     add_params_options(p)

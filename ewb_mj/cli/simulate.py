@@ -37,6 +37,7 @@ from ewb_mj.cli.common import (
     choices_epilog,
     dumps,
     finite_float,
+    output_path,
     params_from_args,
     plant_option,
     prepare_out_dir,
@@ -73,7 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="multibody (the MuJoCo model, default) | reduced (the paper's state-space model)")
     p.add_argument("--mu", type=finite_float, default=0.4, help="friction coefficient, 0 to 1.5 (default 0.4)")
     p.add_argument("--direction", default="forward", help="forward | backward braking")
-    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--out", type=output_path, required=True, help="output directory")
     p.add_argument("--demand", type=finite_float, default=None, help="force demand of the scenario, N")
     p.add_argument("--duration", type=finite_float, default=None, help="simulated time, s (default: the scenario's)")
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")

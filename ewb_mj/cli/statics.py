@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ewb_mj.cli.common import (
@@ -68,9 +69,15 @@ def run(args: argparse.Namespace) -> int:
     result = solve_statics(params, args.mu, args.direction, args.force, model_path=args.model)
     if args.json:
         print(dumps(result))
-        return 0
-    print(f"statics: mu = {args.mu:g}, {args.direction} braking, requested {args.force:.0f} N")
-    for key, label, fmt in TABLE_KEYS:
-        if key in result:
-            print(f"  {label:<30} {fmt.format(result[key])}")
+    else:
+        print(f"statics: mu = {args.mu:g}, {args.direction} braking, requested {args.force:.0f} N")
+        for key, label, fmt in TABLE_KEYS:
+            if key in result:
+                print(f"  {label:<30} {fmt.format(result[key])}")
+    if not result.get("settled", True):
+        # The figures above belong to no equilibrium: an error, as a diverged run is.
+        sys.stdout.flush()
+        sys.stderr.write(f"ewb-mj statics: error: did not settle at {args.force:g} N (mu = {args.mu:g}, "
+                         f"{args.direction}); the figures are not an equilibrium\n")
+        return 3
     return 0

@@ -9,14 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ewb_mj.cli.common import add_params_options, dumps, params_from_args, prepare_out_dir, write_atomic
+from ewb_mj.cli.common import add_params_options, dumps, output_path, params_from_args, prepare_out_dir, write_atomic
 
 __all__ = ["register", "run_table"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     t = sub.add_parser("statics-table", help="the README's statics table and capability envelope")
-    t.add_argument("--out", type=Path, default=Path("out"), help="directory for statics.md and statics.json")
+    t.add_argument("--out", type=output_path, default=Path("out"), help="directory for statics.md and statics.json")
     add_params_options(t)
     t.set_defaults(func=run_table)
 

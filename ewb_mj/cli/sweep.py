@@ -19,12 +19,25 @@ from ewb_mj.cli.common import (
     check_choice,
     choices_epilog,
     finite_float,
+    output_path,
     params_from_args,
     plant_option,
     prepare_out_dir,
     scenario_option,
 )
-from ewb_mj.studies.sweep import BACKENDS, PLANTS, CampaignSpec, parse_range, parse_set, run_campaign, validate
+from ewb_mj.studies.sweep import (
+    BACKENDS,
+    DEFAULT_MAX_CASES,
+    MAX_CASES_LIMIT,
+    MAX_WORKERS,
+    PLANTS,
+    CampaignSpec,
+    count_cases,
+    parse_range,
+    parse_set,
+    run_campaign,
+    validate,
+)
 
 __all__ = ["register", "run", "spec_from_args"]
 
@@ -38,11 +51,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stiffness-scale", default="1", metavar="START:STOP:COUNT",
                    help="factor on the caliper stiffness (K_Cal, k1, k3); default 1")
     p.add_argument("--direction", default="forward", help="forward | backward | both (default forward)")
-    p.add_argument("--out", type=Path, required=True, help="output directory (rerun it to resume)")
+    p.add_argument("--out", type=output_path, required=True, help="output directory (rerun it to resume)")
     p.add_argument("--backend", default="local", help="local (default) | dask")
     p.add_argument("--workers", type=int, default=None,
                    help="local: threads (batches run side by side; one batch on several threads when "
-                        "fewer batches remain); dask: LocalCluster workers (default: CPU count)")
+                        "fewer batches remain); dask: LocalCluster workers (default: CPU count; at most 64)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask: connect to this scheduler")
     p.add_argument("--set", metavar="NAME=START:STOP:COUNT", action="append", default=[],
                    help="sweep (or, with one value, change) a parameter field of the plant (repeatable)")
@@ -54,6 +67,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed, common to all cases (default 0)")
     p.add_argument("--batch-size", type=int, default=128, help="most cases stepped together (default 128)")
     p.add_argument("--metric", default="t95_s", help="results column drawn in the map (default t95_s)")
+    p.add_argument("--max-cases", type=int, default=DEFAULT_MAX_CASES, metavar="N",
+                   help=f"refuse a grid of more cases (default {DEFAULT_MAX_CASES}, at most {MAX_CASES_LIMIT})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -65,8 +80,10 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
         raise UsageError(f"--direction: must be forward, backward or both, got {args.direction!r}")
     check_choice("--backend", args.backend, BACKENDS)
     check_choice("--plant", args.plant, PLANTS)
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        raise UsageError(f"--workers: must be in [1, {MAX_WORKERS}], got {args.workers}")
+    if not 1 <= args.max_cases <= MAX_CASES_LIMIT:
+        raise UsageError(f"--max-cases: must be in [1, {MAX_CASES_LIMIT}], got {args.max_cases}")
     if args.scheduler is not None and args.backend != "dask":
         raise UsageError("--scheduler: needs --backend dask")
     base_args = argparse.Namespace(params=args.params, set=[])
@@ -78,6 +95,9 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
             directions=directions[args.direction], sets=parse_set(args.set), plant=args.plant,
             duration_s=args.duration, demand_n=args.demand, seed=args.seed,
             base_params=base.to_dict(), batch_size=args.batch_size)
+        cases = count_cases(spec)
+        if cases > args.max_cases:
+            raise UsageError(f"the grid has {cases} cases, more than --max-cases {args.max_cases}")
         validate(spec)
     except ValueError as exc:
         raise UsageError(str(exc)) from None

@@ -7,12 +7,12 @@ import sys
 import time
 from pathlib import Path
 
-from ewb_mj.cli.common import UsageError, add_params_options, params_from_args, prepare_out_dir
+from ewb_mj.cli.common import UsageError, add_params_options, output_path, params_from_args, prepare_out_dir
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("validate", help="cross-validate the reduced model against the multibody model")
-    p.add_argument("--out", type=Path, required=True, help="directory for report.md, metrics.json/.csv, plots")
+    p.add_argument("--out", type=output_path, required=True, help="directory for report.md, metrics.json/.csv, plots")
     p.add_argument("--quick", action="store_true", help="the short campaign (under 2 minutes on 2 cores)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--no-rerun", action="store_true", help="skip the Rerun recording of the representative case")

@@ -41,7 +41,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import cont2discrete
 
 from ewb_mj.model.geometry import rod_nut_travel_m, rod_transmission
 from ewb_mj.model.params import BrakeParameters
@@ -92,8 +91,7 @@ class ReducedModel:
 
     def discretize(self, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Zero-order-hold discretisation: ``x[k+1] = Ad x[k] + Bd u[k] + ed``."""
-        b_aug = np.column_stack([self.B, self.e])
-        ad, bd, _, _, _ = cont2discrete((self.A, b_aug, self.C, np.zeros((3, 2))), dt_s, method="zoh")
+        ad, bd = zoh_discretize(self.A, np.column_stack([self.B, self.e]), dt_s)
         return ad, bd[:, :1], bd[:, 1]
 
     def output(self, x: np.ndarray) -> np.ndarray:
@@ -103,6 +101,18 @@ class ReducedModel:
     def steady_state(self, u_v: float) -> np.ndarray:
         """Equilibrium state for a held voltage (``A x + B u + e = 0``)."""
         return np.linalg.solve(self.A, -(self.B[:, 0] * u_v + self.e))
+
+
+def zoh_discretize(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order hold of ``x' = A x + B u`` over ``dt_s``: ``(Ad, Bd)`` from the matrix
+    exponential of ``[[A, B], [0, 0]] dt`` (what ``scipy.signal.cont2discrete(..., "zoh")``
+    computes, without importing ``scipy.signal``, which takes seconds)."""
+    from scipy.linalg import expm
+
+    n, m = a.shape[0], b.shape[1]
+    em = np.vstack((np.hstack((a, b)), np.zeros((m, n + m))))
+    ms = expm(dt_s * em)
+    return ms[:n, :n], ms[:n, n:]
 
 
 def _flank_travel_from_force(p: BrakeParameters, clamp_force_n: float) -> float:

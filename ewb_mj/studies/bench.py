@@ -302,13 +302,14 @@ def scenario_speeds(p: BrakeParameters, duration_s: float, repeats: int, bare_s_
                 continue
             plant = make_plant(kind, p, scenario)
             ctrl = make_controller("cascaded", p, **dict(scenario.controller_options))
+            compiled = native_eligible(plant, ctrl, scenario)  # before a run leaves a power loss behind
             run = lambda plant=plant, ctrl=ctrl, scenario=scenario, s=seconds: run_closed_loop(  # noqa: E731
                 plant, ctrl, scenario, duration_s=s)
             run()  # compile or load the kernels
             wall, _ = _median_time(run, repeats)
             steps = int(round(seconds / plant.control_period_s))
             e = {"realtime_factor": scenario.batch_size * seconds / wall,
-                 "loop": "compiled" if native_eligible(plant, ctrl, scenario) else "python"}
+                 "loop": "compiled" if compiled else "python"}
             if kind == "mujoco":
                 substeps = getattr(plant, "substeps", 1)
                 e["wall_over_bare"] = wall / (scenario.batch_size * steps * substeps * bare_s_per_step)

@@ -91,6 +91,12 @@ RESULTS_NAME = "results.csv"
 CAMPAIGN_NAME = "campaign.json"
 MAP_NAME = "robustness_map.png"
 
+#: Cases a campaign may have by default (``--max-cases``), and the most it may ever have.
+DEFAULT_MAX_CASES = 10_000
+MAX_CASES_LIMIT = 1_000_000
+#: The most local threads or Dask workers a campaign may ask for.
+MAX_WORKERS = 64
+
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 
 
@@ -114,6 +120,8 @@ def parse_range(text: str, name: str = "range") -> tuple[float, ...]:
     start, stop, count = float(m.group(1)), float(m.group(2)), int(m.group(3))
     if count < 1:
         raise ValueError(f"{name}: COUNT must be >= 1, got {count}")
+    if count > MAX_CASES_LIMIT:
+        raise ValueError(f"{name}: COUNT must be at most {MAX_CASES_LIMIT}, got {count}")
     if count == 1:
         return (start,)
     # Rounded to 12 significant digits: 0.6, not linspace's 0.6000000000000001.
@@ -224,6 +232,14 @@ class CampaignSpec:
         s = build_scenario(self.scenario, params, mu=float(mus[0]), direction=direction,
                            demand_n=self.demand_n, duration_s=self.duration_s)
         return replace(s, batch_mu=tuple(float(m) for m in mus))
+
+
+def count_cases(spec: CampaignSpec) -> int:
+    """The number of cases of a campaign, without making them."""
+    n = len(spec.mu) * len(spec.stiffness_scale) * len(spec.directions)
+    for _, values in spec.sets:
+        n *= len(values)
+    return n
 
 
 def make_cases(spec: CampaignSpec) -> list[Case]:
