@@ -82,6 +82,10 @@ def test_headline_states_only_what_the_run_measured(quick):
     assert "1-5-1" not in headline and "steps-1-5-1kN" not in scenarios
     assert "every linearised point" in headline and s["all_slow_pole_error_worst_case"] in headline
     assert "quick run measured" in headline
+    # The console's headline says the same, with its scope.
+    printed = quick[1].stdout
+    assert "every linearised point" in printed and s["all_slow_pole_error_worst_case"] in printed
+    assert "baseline (forward, linear caliper, ideal screw; mu = " in printed
 
 
 def test_fit_recomputed_from_the_written_time_series(quick):

@@ -71,11 +71,16 @@ def run(args: argparse.Namespace) -> int:
     print(f"  metrics:   {out / 'metrics.json'}, {out / 'metrics.csv'}")
     if recording:
         print(f"  recording: {out / recording}  (ewb-mj view {out / recording})")
-    print(f"  slow poles within {s['baseline_slow_pole_error_max_pct']:.2f} % (<= 5 %), "
+    mus = ", ".join(f"{m:g}" for m in s["baseline_mus"])
+    forces = ", ".join(f"{f / 1e3:g}" for f in s["baseline_forces_n"])
+    print(f"  baseline (forward, linear caliper, ideal screw; mu = {mus} at {forces} kN): slow poles within "
+          f"{s['baseline_slow_pole_error_max_pct']:.2f} % (<= 5 %), "
           f"magnitude within {s['baseline_mag_error_max_db_50hz']:.2f} dB (<= 1 dB), "
           f"phase within {s['baseline_phase_error_max_deg_50hz']:.1f} deg (<= 10 deg) up to 50 Hz")
+    print(f"  every linearised point ({s['all_operating_points']}, both directions and caliper laws): slow poles "
+          f"within {s['all_slow_pole_error_max_pct']:.2f} % (worst: {s['all_slow_pole_error_worst_case']})")
     print(f"  closed-loop force fit >= {s['baseline_closed_loop_force_fit_min_pct']:.1f} % for every controller "
-          "and mu (>= 95 %)")
+          f"and mu ({', '.join(s['baseline_closed_loop_scenarios'])}; >= 95 %)")
     print(f"  efficiency screw on its sliding branch (reduced model with eta_f or 1/eta_b): slow poles within "
           f"{s['efficiency_screw_slow_pole_error_max_pct']:.2f} % (<= 5 %) over "
           f"{s['efficiency_screw_operating_points']} points; stuck (a hold) the linear model does not apply "
