@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from cli_helpers import run_main
 
@@ -119,3 +120,33 @@ def test_plant_names_and_the_deprecated_ones(tmp_path, capsys):
     assert rc == 0 and err.strip() == "ewb-mj: note: --plant linear is now --plant reduced"
     rc, err = run_main(["simulate", "--scenario", "step", "--plant", "nope", "--out", str(tmp_path / "c")], capsys)
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "multibody or reduced" in err
+
+
+def test_parquet_holds_the_csv_values_and_a_rerun_leaves_no_stale_series(tmp_path):
+    """``--format parquet`` writes the same columns and values as the CSV (exact doubles);
+    a later run into the same folder removes the series files it does not write."""
+    import pyarrow.parquet as pq
+
+    from ewb_mj.studies.metrics import read_timeseries_csv
+
+    out = tmp_path / "run"
+    base = ["simulate", "--scenario", "step", "--plant", "reduced", "--duration", "0.05", "--out", str(out),
+            "--no-progress"]
+    assert main([*base, "--format", "parquet"]) == 0
+    table = pq.read_table(out / "timeseries.parquet")
+    assert table.column_names == list(COLUMNS)
+    assert main(base) == 0
+    assert not (out / "timeseries.parquet").exists()  # the other format's file is gone
+    csv_series = read_timeseries_csv(out / "timeseries.csv")
+    for name in COLUMNS:
+        np.testing.assert_array_equal(table.column(name).to_numpy().astype(float), csv_series[name].astype(float),
+                                      err_msg=name)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["timeseries"] == "timeseries.csv"
+    # A single-mu run into a mu-sweep's folder: the sweep's five files do not stay beside it.
+    sweep = tmp_path / "sweep"
+    assert main(["simulate", "--scenario", "mu-sweep", "--plant", "reduced", "--duration", "0.02", "--out", str(sweep),
+                 "--no-progress"]) == 0
+    assert len(list(sweep.glob("timeseries_mu*.csv"))) == 5
+    assert main([*base[:-3], "--out", str(sweep), "--no-progress"]) == 0
+    assert sorted(p.name for p in sweep.glob("timeseries*")) == ["timeseries.csv"]

@@ -1,7 +1,8 @@
 """``ewb-mj simulate``: one closed-loop simulation of a scenario.
 
 Writes ``DIR/timeseries.csv`` (the runner's columns, one row per control
-period) and ``DIR/summary.json`` (the metrics of :mod:`ewb_mj.studies.metrics`, the
+period; ``--format parquet``: ``timeseries.parquet``, the same columns and values)
+and ``DIR/summary.json`` (the metrics of :mod:`ewb_mj.studies.metrics`, the
 scenario, the options). ``mu-sweep`` runs its five mu values as one batch and
 writes ``DIR/timeseries_mu<mu>.csv`` per mu, with one summary entry each.
 Files are written only after the run has finished, each atomically; bad input
@@ -63,6 +64,8 @@ CONTROL_PERIOD_S = 1e-4
 
 #: Exit code of a run whose multibody simulation diverged.
 DIVERGED_EXIT_CODE = 3
+#: File formats of the time series (``--format``).
+SERIES_FORMATS = ("csv", "parquet")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -85,6 +88,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "display, --rerun's file only)")
     p.add_argument("--exaggeration", type=finite_float, default=20.0,
                    help="Rerun: translation exaggeration of wedge, pads, caliper, nut and rod (1 = true scale)")
+    p.add_argument("--format", choices=SERIES_FORMATS, default="csv",
+                   help="the time series' file format: csv (default) | parquet")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--demand-file", metavar="FILE.csv", type=Path, default=None,
                    help="force-demand profile replacing the scenario's: CSV with header t_s,demand_n")
@@ -172,7 +177,7 @@ def mu_label(mu: float) -> str:
 
 def simulate(params, scenario: Scenario, controller_name: str, plant_kind: str, seed: int = 0,
              on_sample=None, progress=None, *, model_path: Path | None = None, controller=None,
-             plant=None, recorder=None) -> tuple[dict, SimulationOutput]:
+             plant=None, recorder=None, series_format: str = "csv") -> tuple[dict, SimulationOutput]:
     """Run a scenario; return the series and the files' contents (nothing written).
 
     ``controller`` and ``plant`` may be given already built (else they are built
@@ -193,10 +198,11 @@ def simulate(params, scenario: Scenario, controller_name: str, plant_kind: str, 
                                  recorder=recorder)
     except SimulationDiverged as exc:
         partial = exc.partial_series
-        exc.partial_output = _output(params, scenario, controller_name, plant_kind, seed, partial, exc) \
+        exc.partial_output = _output(params, scenario, controller_name, plant_kind, seed, partial, exc,
+                                     series_format) \
             if partial is not None else None
         raise
-    return series, _output(params, scenario, controller_name, plant_kind, seed, series, None)
+    return series, _output(params, scenario, controller_name, plant_kind, seed, series, None, series_format)
 
 
 def beyond_envelope(params, scenario: Scenario) -> str | None:
@@ -229,14 +235,16 @@ def build_controller(controller_name: str, params, scenario: Scenario, voltage_v
 
 
 def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, seed: int, series: dict,
-            diverged: SimulationDiverged | None) -> SimulationOutput:
+            diverged: SimulationDiverged | None, series_format: str = "csv") -> SimulationOutput:
     from ewb_mj.loop.faults import assess_faults
     from ewb_mj.loop.runner import COLUMNS, batch_member
-    from ewb_mj.studies.metrics import summarize, timeseries_csv
+    from ewb_mj.studies.metrics import summarize, timeseries_csv, timeseries_parquet
 
     out = SimulationOutput()
     runs = []
-    suffix = ".csv" if diverged is None else ".partial.csv"
+    extension = {"csv": ".csv", "parquet": ".parquet"}[series_format]
+    suffix = extension if diverged is None else ".partial" + extension
+    write_series = timeseries_csv if series_format == "csv" else timeseries_parquet
     for b in range(scenario.batch_size):
         member = batch_member(series, b)
         summary = summarize(member, scenario, params.supply_voltage_v)
@@ -252,7 +260,7 @@ def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, s
         fault = assess_faults(member, scenario, params) if len(member["t_s"]) else None
         if fault is not None:
             summary["fault"] = fault
-        out.files[name] = timeseries_csv(member, COLUMNS)
+        out.files[name] = write_series(member, COLUMNS)
         runs.append(summary)
     out.summary = {
         "controller": controller_name,
@@ -340,7 +348,8 @@ def run(args: argparse.Namespace) -> int:
             recording = RunRecording(recorder)
         try:
             series, output = simulate(params, scenario, args.controller, args.plant, seed=args.seed,
-                                      progress=progress, controller=controller, plant=plant, recorder=recording)
+                                      progress=progress, controller=controller, plant=plant, recorder=recording,
+                                      series_format=args.format)
         except SimulationDiverged as exc:
             if getattr(exc, "partial_output", None) is None:
                 raise
@@ -385,14 +394,14 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _remove_stale(out_dir: Path, names) -> None:
-    """Remove series files of the other kind (complete / partial) left by an earlier run in the directory."""
+    """Remove the series files an earlier run left in the directory that this run does not
+    write (the other kind, complete / partial, the other format, another scenario's mu
+    files), so that no stale series looks current."""
     keep = set(names)
-    for name in list(keep):
-        other = name.replace(".partial.csv", ".csv") if name.endswith(".partial.csv") else \
-            name.removesuffix(".csv") + ".partial.csv"
-        path = out_dir / other
-        if other not in keep and path.is_file():
-            path.unlink()
+    for pattern in ("timeseries*.csv", "timeseries*.parquet"):
+        for path in out_dir.glob(pattern):
+            if path.name not in keep and path.is_file():
+                path.unlink()
 
 
 def _fmt(value, spec: str) -> str:

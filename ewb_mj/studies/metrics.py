@@ -221,14 +221,9 @@ def timeseries_csv(series: dict[str, np.ndarray], columns: tuple[str, ...]) -> s
     import os
     from concurrent.futures import ThreadPoolExecutor
 
-    import pyarrow as pa
     import pyarrow.csv as pa_csv
 
-    arrays = []
-    for name in columns:
-        value = np.asarray(series[name])
-        arrays.append(pa.array(value.astype(np.int8) if value.dtype == bool else value.astype(np.float64)))
-    table = pa.Table.from_arrays(arrays, names=list(columns))
+    table = _timeseries_table(series, columns)
 
     def block(args: tuple[int, int, bool]) -> bytes:
         start, stop, header = args
@@ -245,6 +240,29 @@ def timeseries_csv(series: dict[str, np.ndarray], columns: tuple[str, ...]) -> s
         return block(jobs[0]).decode("ascii")
     with ThreadPoolExecutor(parts) as pool:
         return b"".join(pool.map(block, jobs)).decode("ascii")
+
+
+def _timeseries_table(series: dict[str, np.ndarray], columns: tuple[str, ...]):
+    """One simulation's series as a pyarrow table: float64 columns, int8 0/1 for the flags."""
+    import pyarrow as pa
+
+    arrays = []
+    for name in columns:
+        value = np.asarray(series[name])
+        arrays.append(pa.array(value.astype(np.int8) if value.dtype == bool else value.astype(np.float64)))
+    return pa.Table.from_arrays(arrays, names=list(columns))
+
+
+def timeseries_parquet(series: dict[str, np.ndarray], columns: tuple[str, ...]) -> bytes:
+    """One simulation's series as a Parquet file (the same columns and values as
+    :func:`timeseries_csv`, as doubles and int8 flags; zstd-compressed)."""
+    import io
+
+    import pyarrow.parquet as pq
+
+    buffer = io.BytesIO()
+    pq.write_table(_timeseries_table(series, columns), buffer, compression="zstd")
+    return buffer.getvalue()
 
 
 def read_timeseries_csv(path: Path) -> dict[str, np.ndarray]:
