@@ -176,3 +176,41 @@ def test_a_one_axis_sweep_is_drawn_as_a_line_plot(monkeypatch):
             for i, (m, s) in enumerate((m, s) for m in two_axes.mu for s in two_axes.stiffness_scale)]
     plot_robustness_map(columns, rows, two_axes, "overshoot_pct")
     assert "map" in calls
+
+
+def test_resume_refuses_results_it_cannot_vouch_for(tmp_path, capsys):
+    """Issue 15: results without their campaign file, another campaign's, or a row that is
+    not one of this campaign's cases: exit 2, one line naming the file, nothing touched."""
+    import shutil
+
+    out = tmp_path / "s"
+    assert main(LINEAR + ["--out", str(out)]) == 0
+    capsys.readouterr()
+    campaign = (out / "campaign.json").read_text()
+    assert '"hash"' in campaign
+    results = (out / "results.csv").read_bytes()
+
+    def refused(argv, needle):
+        try:
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code
+        err = capsys.readouterr().err
+        assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+        assert (out / "results.csv").read_bytes() == results
+
+    # campaign.json gone, and a grid that shares its first mu with the old one
+    (out / "campaign.json").unlink()
+    grown = [a if a != "0.2:0.6:2" else "0.2:0.6:3" for a in LINEAR]
+    refused(grown + ["--out", str(out)], "results without their campaign.json")
+    assert not (out / "campaign.json").exists()
+    (out / "campaign.json").write_text(campaign)
+    # another controller into the same folder
+    other = [a if a != "cascaded" else "hybrid" for a in LINEAR]
+    refused(other + ["--out", str(out)], "holds a different campaign")
+    # a hand-added row
+    shutil.copy(out / "results.csv", tmp_path / "keep.csv")
+    with open(out / "results.csv", "a") as fh:
+        fh.write("99,forward,0.9,1.0" + ",x" * (len(results.decode().splitlines()[0].split(",")) - 4) + "\n")
+    results = (out / "results.csv").read_bytes()
+    refused(LINEAR + ["--out", str(out)], "line 6 is not a case of this campaign")
