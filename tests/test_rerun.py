@@ -213,6 +213,18 @@ def test_record_demo_and_view(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert out.exists() and "MB per simulated second" in printed
     assert main(["view", str(out), "--dry-run"]) == 0
     assert str(out) in capsys.readouterr().out
+    # A file named like an option, after --, is passed on as a file (an absolute path).
+    import os
+    import shutil
+
+    shutil.copy(out, tmp_path / "-x.rrd")
+    here = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        assert main(["view", "--dry-run", "--", "-x.rrd"]) == 0
+    finally:
+        os.chdir(here)
+    assert capsys.readouterr().out.split()[-1] == str((tmp_path / "-x.rrd").resolve())
     assert main(["record-demo", "--direction", "sideways", "--out", str(out)]) == 2
     assert "--direction" in capsys.readouterr().err
 

@@ -37,8 +37,9 @@ def check_recording(path: Path) -> Path:
 
 
 def viewer_command(path: Path) -> list[str]:
-    """The command that opens a recording in the viewer shipped with rerun-sdk."""
-    return [sys.executable, "-m", "rerun_cli", str(path)]
+    """The command that opens a recording in the viewer shipped with rerun-sdk (the path made
+    absolute, so that a file named like an option, ``-x.rrd``, stays a file name)."""
+    return [sys.executable, "-m", "rerun_cli", str(Path(path).resolve())]
 
 
 def run_view(args: argparse.Namespace) -> int:
