@@ -59,7 +59,16 @@ import numpy as np
 from ewb_mj.loop.scenarios import DIRECTIONS, SCENARIO_NAMES, Scenario, build_scenario
 from ewb_mj.model.params import BrakeParameters, nominal_parameters
 from ewb_mj.studies.metrics import summarize
-from ewb_mj.studies.sweep_output import ResultsFile, plot_robustness_map, read_results  # noqa: F401 - read_results for callers
+from ewb_mj.studies.sweep_output import (  # noqa: F401 - read_results, campaign_hash for callers
+    CAMPAIGN_NAME,
+    CASE_COLUMNS,
+    RESULTS_NAME,
+    ResultsFile,
+    campaign_hash,
+    check_campaign_file,
+    plot_robustness_map,
+    read_results,
+)
 
 __all__ = [
     "CampaignSpec",
@@ -85,10 +94,7 @@ PLANTS = ("mujoco", "linear")
 STIFFNESS_FIELDS = ("caliper_stiffness_n_per_m", "caliper_k1_n_per_m", "caliper_k3_n_per_m3")
 #: A run is bounded while its clamp force stays within this many sensor ranges.
 BOUND_SENSOR_RANGES = 2.0
-CASE_COLUMNS = ("case_id", "direction", "mu", "stiffness_scale")
 VERDICT_COLUMNS = ("bounded", "diverged_time_s", "lin_margin", "lin_margin_kind", "lin_stable", "verdict")
-RESULTS_NAME = "results.csv"
-CAMPAIGN_NAME = "campaign.json"
 MAP_NAME = "robustness_map.png"
 
 #: Cases a campaign may have by default (``--max-cases``), and the most it may ever have.
@@ -429,63 +435,9 @@ def run_batch(spec: CampaignSpec, case_ids: Sequence[int], controller=None, nthr
 
 
 # --- campaign -------------------------------------------------------------------------------
-def campaign_hash(identity: dict) -> str:
-    """A short hash of a campaign's identity (its full specification, canonical JSON)."""
-    import hashlib
-
-    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
-
-
 def _check_campaign_file(out_dir: Path, spec: CampaignSpec) -> None:
-    """Refuse, touching nothing, an output folder that holds another campaign's results, or
-    results whose campaign is unknown, or rows that do not belong to this campaign; write
-    the campaign's identity (with its hash) into a new folder."""
-    from ewb_mj.files import write_atomic
-
-    path = out_dir / CAMPAIGN_NAME
-    ident = spec.identity()
-    digest = campaign_hash(ident)
-    results = out_dir / RESULTS_NAME
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-            raise ValueError(f"{path}: unreadable campaign file; use a new --out") from None
-        stored = old.pop("hash", None) if isinstance(old, dict) else None
-        if old != ident or stored not in (None, digest):
-            raise ValueError(f"{out_dir}: holds a different campaign ({CAMPAIGN_NAME} {stored or '?'}, this one "
-                             f"{digest}); use a new --out")
-        _check_rows(results, spec)
-        return
-    header, rows = read_results(results)
-    if header or rows or (results.exists() and results.stat().st_size):
-        raise ValueError(f"{results}: results without their {CAMPAIGN_NAME}: whose they are is unknown; "
-                         "use a new --out")
-    write_atomic(path, json.dumps({**ident, "hash": digest}, indent=2) + "\n")
-
-
-def _check_rows(results: Path, spec: CampaignSpec) -> None:
-    """Every row of an earlier ``results.csv`` must be one of the campaign's cases (its id,
-    direction, mu and stiffness scale), each id once."""
-    header, rows = read_results(results)
-    if not rows:
-        return
-    col = {c: i for i, c in enumerate(header)}
-    if any(c not in col for c in CASE_COLUMNS):
-        raise ValueError(f"{results}: not a results file of this campaign (columns {header[:4]})")
-    cases = {c.case_id: c for c in make_cases(spec)}
-    seen: set[int] = set()
-    for n, r in enumerate(rows, start=2):
-        try:
-            case = cases[int(r[col["case_id"]])]
-            ok = (r[col["direction"]] == case.direction and float(r[col["mu"]]) == case.mu
-                  and float(r[col["stiffness_scale"]]) == case.stiffness_scale and case.case_id not in seen)
-        except (KeyError, ValueError):
-            ok = False
-        if not ok:
-            raise ValueError(f"{results}: line {n} is not a case of this campaign ({', '.join(r[:4])}); "
-                             "use a new --out")
-        seen.add(case.case_id)
+    """:func:`ewb_mj.studies.sweep_output.check_campaign_file` for this campaign."""
+    check_campaign_file(out_dir, spec.identity(), make_cases(spec))
 
 
 def run_campaign(spec: CampaignSpec, out_dir: Path, *, backend: str = "local", workers: int | None = None,

@@ -1,10 +1,11 @@
 """A sweep's outputs: ``results.csv`` (appended as batches finish, so an interrupted
-campaign resumes) and the robustness map."""
+campaign resumes), ``campaign.json`` (what the results belong to) and the robustness map."""
 
 from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 from collections.abc import Iterable, Sequence
@@ -12,7 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ResultsFile", "read_results", "plot_robustness_map"]
+__all__ = ["ResultsFile", "read_results", "plot_robustness_map", "check_campaign_file", "campaign_hash",
+           "RESULTS_NAME", "CAMPAIGN_NAME", "CASE_COLUMNS"]
+
+RESULTS_NAME = "results.csv"
+CAMPAIGN_NAME = "campaign.json"
+#: The columns that name a case in ``results.csv``.
+CASE_COLUMNS = ("case_id", "direction", "mu", "stiffness_scale")
 
 
 def _cell(value) -> str:
@@ -201,3 +208,62 @@ def _line_plot(col: dict, rows: list[list[str]], spec, metric: str, mus: list[fl
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     return buf.getvalue()
+
+
+def campaign_hash(identity: dict) -> str:
+    """A short hash of a campaign's identity (its full specification, canonical JSON)."""
+    import hashlib
+
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def check_campaign_file(out_dir: Path, ident: dict, cases: list) -> None:
+    """Refuse, touching nothing, an output folder that holds another campaign's results, or
+    results whose campaign is unknown, or rows that do not belong to this campaign (``ident``:
+    its identity, ``cases``: its :class:`ewb_mj.studies.sweep.Case` list); write the
+    campaign's identity (with its hash) into a new folder."""
+    from ewb_mj.files import write_atomic
+
+    path = out_dir / CAMPAIGN_NAME
+    digest = campaign_hash(ident)
+    results = out_dir / RESULTS_NAME
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            raise ValueError(f"{path}: unreadable campaign file; use a new --out") from None
+        stored = old.pop("hash", None) if isinstance(old, dict) else None
+        if old != ident or stored not in (None, digest):
+            raise ValueError(f"{out_dir}: holds a different campaign ({CAMPAIGN_NAME} {stored or '?'}, this one "
+                             f"{digest}); use a new --out")
+        _check_rows(results, cases)
+        return
+    header, rows = read_results(results)
+    if header or rows or (results.exists() and results.stat().st_size):
+        raise ValueError(f"{results}: results without their {CAMPAIGN_NAME}: whose they are is unknown; "
+                         "use a new --out")
+    write_atomic(path, json.dumps({**ident, "hash": digest}, indent=2) + "\n")
+
+
+def _check_rows(results: Path, case_list: list) -> None:
+    """Every row of an earlier ``results.csv`` must be one of the campaign's cases (its id,
+    direction, mu and stiffness scale), each id once."""
+    header, rows = read_results(results)
+    if not rows:
+        return
+    col = {c: i for i, c in enumerate(header)}
+    if any(c not in col for c in CASE_COLUMNS):
+        raise ValueError(f"{results}: not a results file of this campaign (columns {header[:4]})")
+    cases = {c.case_id: c for c in case_list}
+    seen: set[int] = set()
+    for n, r in enumerate(rows, start=2):
+        try:
+            case = cases[int(r[col["case_id"]])]
+            ok = (r[col["direction"]] == case.direction and float(r[col["mu"]]) == case.mu
+                  and float(r[col["stiffness_scale"]]) == case.stiffness_scale and case.case_id not in seen)
+        except (KeyError, ValueError):
+            ok = False
+        if not ok:
+            raise ValueError(f"{results}: line {n} is not a case of this campaign ({', '.join(r[:4])}); "
+                             "use a new --out")
+        seen.add(case.case_id)
