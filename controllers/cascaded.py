@@ -255,10 +255,7 @@ def cascaded_after_force_loop(k, inner, current_a, voltage_v, current_demand_a):
 #: Rows of the force loop's state array (shape (len, B)).
 FORCE_ROWS = ("direction_sign", "opposite_direction_s", "force_integral_rad_s", "derivative_state_n")
 _SIGN, _OPPOSITE, _FORCE_INTEGRAL, _DERIVATIVE = range(4)
-#: Names of the force loop's constants, in order.
-FORCE_CONFIG = ForceLoopConfig._fields
-#: Rows of the feed-forward tables.
-FEEDFORWARD_ROWS = ("motor_angle_rad", "motor_angle_per_n", "holding_current_a")
+#: Rows of the feed-forward tables: motor angle, rad; its slope, rad/N; holding current, A.
 _PHI, _DPHI_DF, _CURRENT = range(3)
 
 
@@ -412,7 +409,7 @@ class CascadedController(BrakeController):
         for direction, sign in (("forward", 1.0), ("backward", -1.0)):
             phi, current = static_force_table(p, o.nominal_mu, direction, self._grid_n)
             self._tables[sign] = np.array([phi, np.gradient(phi, self._grid_n), current])
-        self._force_config = ForceLoopConfig(
+        force_config = dict(
             force_period_s=o.force_period_s, direction_debounce_s=o.direction_debounce_s,
             force_derivative_filter_rad_s=o.force_derivative_filter_rad_s, derivative_alpha=self._derivative_alpha,
             force_deadband_n=o.force_deadband_n, force_deadband_relative=o.force_deadband_relative,
@@ -421,7 +418,7 @@ class CascadedController(BrakeController):
             force_integral_zero_rad_s=o.force_integral_zero_rad_s,
             release_guard_gain_per_s=o.release_guard_gain_per_s, max_motor_speed_rad_s=o.max_motor_speed_rad_s,
             j_over_k=self._j_over_k)
-        self._force_config = ForceLoopConfig(*(float(v) for v in self._force_config))  # floats for the kernels
+        self._force_config = ForceLoopConfig(**{k: float(v) for k, v in force_config.items()})  # floats: one typing
         self._rate_gains = RateLoopGains(
             kp_a_s_per_rad=float(self.rate_kp_a_s_per_rad),
             ki_t_a_per_rad=float(self.rate_ki_a_per_rad * o.rate_period_s),

@@ -114,8 +114,6 @@ class StateFeedbackArrays(NamedTuple):
     x_pred: np.ndarray  # (n,) scratch
 
 
-#: Names of the controller's constants, in order.
-SF_CONFIG = StateFeedbackConfig._fields
 #: Rows of the controller's float state array (shape (len, B)).
 SF_ROWS = ("direction_sign", "reference_n", "reference_rate_n_s", "force_integral_n_s", "pi_integral_n",
            "command", "regulated_reference_n")

@@ -125,10 +125,6 @@ class TrajectoryArrays(NamedTuple):
     standstill: np.ndarray  # 1.0 while the wheel-speed sensor reads 0
 
 
-#: Names of the generator's constants, in order.
-TG_CONFIG = TrajectoryConfig._fields
-
-
 @numba.njit(cache=True, inline="always")
 def tg_update_member(tg, b, t_s, demand_n, direction_sign, standstill=False):  # pragma: no cover
     """Advance member ``b``'s trajectory by one sample toward the demand (``standstill``: the

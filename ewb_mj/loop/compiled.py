@@ -176,7 +176,7 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     # The multibody plant's full divergence check runs in Python; the reduced plant's check is
     # compiled, so its blocks are long (Python takes over for the progress report only).
     check_every = plant._check_every if multibody else 50 * plant_run.check_every
-    stops = set(frame_steps(n_steps, dt, record_every, recorder.frame_period_s).tolist()) if recorder else set()
+    stops = frame_steps(n_steps, dt, record_every, recorder.frame_period_s) if recorder else np.zeros(0, np.int64)
     demand = scenario.demand_n.sample(times)
     power_config = PowerConfig(float(p.supply_voltage_v), float(p.quiescent_current_a))
     row = 0
@@ -184,7 +184,8 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     while k < n_steps:
         # Python takes over at the plant's full divergence checks and at a recorder's frames only.
         end = min(n_steps, (k // check_every + 1) * check_every)
-        frame_at = next((s for s in range(k, end) if s in stops), None) if stops else None
+        i_stop = int(np.searchsorted(stops, k))  # the next frame step at or after k
+        frame_at = int(stops[i_stop]) if i_stop < stops.shape[0] and stops[i_stop] < end else None
         count = (frame_at + 1 if frame_at is not None else end) - k
         if multibody:
             plant_run = plant_run._replace(warnings_seen=plant._warnings_seen[0])

@@ -59,12 +59,11 @@ import numpy as np
 from ewb_mj.loop.scenarios import DIRECTIONS, SCENARIO_NAMES, Scenario, build_scenario
 from ewb_mj.model.params import BrakeParameters, nominal_parameters
 from ewb_mj.studies.metrics import summarize
-from ewb_mj.studies.sweep_output import (  # noqa: F401 - read_results, campaign_hash for callers
+from ewb_mj.studies.sweep_output import (
     CAMPAIGN_NAME,
     CASE_COLUMNS,
     RESULTS_NAME,
     ResultsFile,
-    campaign_hash,
     check_campaign_file,
     plot_robustness_map,
     read_results,
