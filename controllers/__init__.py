@@ -1,27 +1,20 @@
 """Brake controllers that run unchanged on the multibody and the reduced plant.
 
-``make_controller(name, params, ...)`` builds one by its registry name.
+``make_controller(spec, params, ...)`` builds one by its registry name, an installed plug-in's
+name, ``module:factory`` or ``path/to/file.py:factory`` (:mod:`ewb_mj.controllers.registry`).
 """
 
 from __future__ import annotations
 
-from types import MappingProxyType
 from typing import TYPE_CHECKING
+
+from ewb_mj.controllers.registry import BUILTIN, ControllerSpecError, controller_names, load_factory, make_controller
 
 if TYPE_CHECKING:
     from ewb_mj.controllers.base import BrakeController
 
 __all__ = ["BrakeController", "REGISTRY", "CONTROLLER_DESCRIPTIONS", "CONTROLLER_NAMES", "FORCE_CONTROLLER_NAMES",
-           "make_controller"]
-
-#: Registry: name -> "module:factory". Factories take (params, base_period_s, **options).
-_REGISTRY: dict[str, str] = {
-    "cascaded": "ewb_mj.controllers.cascaded:make_cascaded",
-    "state-feedback": "ewb_mj.controllers.state_feedback:make_state_feedback",
-    "state-feedback-no-pi": "ewb_mj.controllers.state_feedback:make_state_feedback_no_pi",
-    "hybrid": "ewb_mj.controllers.hybrid:make_hybrid",
-    "open-loop": "ewb_mj.controllers.open_loop:make_open_loop",
-}
+           "ControllerSpecError", "controller_names", "load_factory", "make_controller"]
 
 #: One line per built-in controller, for ``--help``.
 CONTROLLER_DESCRIPTIONS = {
@@ -32,21 +25,13 @@ CONTROLLER_DESCRIPTIONS = {
     "open-loop": "a constant terminal voltage (--voltage), for stall tests",
 }
 
-#: The registry, public and read-only: name -> ``"module:factory"``.
-REGISTRY = MappingProxyType(_REGISTRY)
-CONTROLLER_NAMES: tuple[str, ...] = tuple(_REGISTRY)
+#: The built-in controllers, public and read-only: name -> ``"module:factory"``
+#: (:mod:`ewb_mj.controllers.registry` adds plug-ins, modules and files).
+REGISTRY = BUILTIN
+#: The built-in controllers' names.
+CONTROLLER_NAMES: tuple[str, ...] = tuple(BUILTIN)
 #: The force controllers (every name but the open-loop voltage source): the tables' rows.
-FORCE_CONTROLLER_NAMES: tuple[str, ...] = tuple(n for n in _REGISTRY if n != "open-loop")
-
-
-def make_controller(name: str, params, base_period_s: float = 1e-4, **options) -> BrakeController:
-    """Build a controller by name; ValueError naming the known ones otherwise."""
-    import importlib
-
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown controller {name!r}; known: {', '.join(sorted(_REGISTRY)) or 'none'}")
-    module, factory = _REGISTRY[name].split(":")
-    return getattr(importlib.import_module(module), factory)(params, base_period_s=base_period_s, **options)
+FORCE_CONTROLLER_NAMES: tuple[str, ...] = tuple(n for n in BUILTIN if n != "open-loop")
 
 
 def __getattr__(name: str):

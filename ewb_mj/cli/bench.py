@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ewb_mj.cli.common import UsageError, add_params_options, output_path, params_from_args
+from ewb_mj.cli.common import UsageError, add_params_options, check_controller, output_path, params_from_args
 from ewb_mj.files import dumps, write_atomic
 
 __all__ = ["register", "run"]
@@ -46,7 +46,6 @@ def _sizes(text: str) -> tuple[int, ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ewb_mj.controllers import CONTROLLER_NAMES
     from ewb_mj.studies.bench import BATCH_SIZES, CONTROLLERS, format_table, run_benchmark
 
     params = params_from_args(args)
@@ -56,17 +55,14 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--threads: must be >= 1, got {args.threads}")
     sizes = _sizes(args.batch_sizes) if args.batch_sizes else BATCH_SIZES
     controllers = tuple(args.controllers.split(",")) if args.controllers else CONTROLLERS
-    unknown = [c for c in controllers if c not in CONTROLLER_NAMES]
-    if unknown:
-        raise UsageError(f"--controllers: unknown {', '.join(unknown)}; known: {', '.join(CONTROLLER_NAMES)}")
+    for spec in controllers:
+        check_controller("--controllers", spec)
     if args.out is not None and not args.out.parent.is_dir():
         raise UsageError(f"--out: {args.out.parent} is not a directory")
     if args.profile is not None:
         from ewb_mj.studies.bench import profile_closed_loop
 
-        if args.profile_controller not in CONTROLLER_NAMES:
-            raise UsageError(f"--profile-controller: unknown {args.profile_controller}; known: "
-                             f"{', '.join(CONTROLLER_NAMES)}")
+        check_controller("--profile-controller", args.profile_controller)
         if args.profile_batch < 1 or not (args.profile_duration > 0 and args.profile_duration <= 60):
             raise UsageError("--profile-batch must be >= 1 and --profile-duration in (0, 60] s")
         if not args.profile.parent.is_dir():

@@ -15,7 +15,7 @@ from ewb_mj.files import dumps, read_user_text, write_atomic  # noqa: F401 - dum
 from ewb_mj.model.params import BrakeParameters, nominal_parameters
 
 __all__ = ["UsageError", "add_params_options", "params_from_args", "read_params_file", "finite_float", "write_atomic",
-           "prepare_out_dir"]
+           "prepare_out_dir", "check_controller"]
 
 
 class UsageError(Exception):
@@ -62,7 +62,21 @@ def choices_epilog() -> str:
     lines = ["scenarios:"] + [f"  {name:21s} {text}" for name, text in SCENARIO_DESCRIPTIONS.items()]
     lines += ["", "controllers (controllers.REGISTRY):"]
     lines += [f"  {name:21s} {text}" for name, text in CONTROLLER_DESCRIPTIONS.items()]
+    lines += ["  or your own: module:factory, path/to/file.py:factory, or a name an installed package",
+              "  registers in the entry-point group ewb_mj.controllers (README: your own controller)"]
     return "\n".join(lines)
+
+
+def check_controller(option: str, spec: str) -> None:
+    """Raise :class:`UsageError` (one line naming ``option``) unless ``spec`` names a controller:
+    a built-in, an installed plug-in, ``module:factory`` or ``file.py:factory``. Loads the
+    module or file; constructs nothing."""
+    from ewb_mj.controllers import ControllerSpecError, load_factory
+
+    try:
+        load_factory(spec)
+    except ControllerSpecError as exc:
+        raise UsageError(f"{option}: {exc}") from None
 
 
 def check_choice(option: str, value: str, allowed, what: str = "") -> None:

@@ -25,6 +25,7 @@ from ewb_mj.cli.common import (
     PLANT_LABELS,
     UsageError,
     add_params_options,
+    check_controller,
     output_path,
     params_from_args,
     plant_option,
@@ -53,6 +54,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plant", type=plant_option, default="multibody", help="multibody (default) | reduced")
     p.add_argument("--figures", default="14,15,16,18,19", help="comma-separated figure numbers")
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed")
+    p.add_argument("--controller", default=None, metavar="SPEC",
+                   help="run every figure with this controller (a name, module:factory or file.py:factory) "
+                        "instead of the paper's")
     add_params_options(p)
     p.set_defaults(func=run)
 
@@ -133,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise UsageError(f"--seed: must be >= 0, got {args.seed}")
     numbers = _figure_list(args.figures)
+    if args.controller is not None:
+        check_controller("--controller", args.controller)
     out = prepare_out_dir(args.out)
 
     import matplotlib
@@ -140,13 +146,18 @@ def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ewb_mj.controllers import make_controller
+    from ewb_mj.controllers import ControllerSpecError, make_controller
 
     for number in numbers:
         filename, scenario_name, controller_name, description = FIGURES[number]
+        if args.controller is not None:
+            controller_name = args.controller
+            description = f"{description.split(' (')[0]} ({controller_name})"
         p = params.replace(caliper_stiffness_law="nonlinear") if number == 19 else params
         try:
             controller = make_controller(controller_name, p)
+        except ControllerSpecError as exc:
+            raise UsageError(f"--controller: {exc}") from None
         except (ImportError, AttributeError, NotImplementedError) as exc:
             print(f"Fig. {number}: skipped, controller {controller_name!r} not available ({exc})")
             continue

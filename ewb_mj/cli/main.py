@@ -35,6 +35,7 @@ COMMAND_MODULES = (
     "ewb_mj.cli.view",
     "ewb_mj.cli.record_demo",
     "ewb_mj.cli.simulate",
+    "ewb_mj.cli.compare",
     "ewb_mj.cli.figures",
     "ewb_mj.cli.sweep",
     "ewb_mj.cli.bench",

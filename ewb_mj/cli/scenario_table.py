@@ -9,6 +9,7 @@ from pathlib import Path
 
 from ewb_mj.cli.common import (
     add_params_options,
+    check_controller,
     choices_epilog,
     dumps,
     output_path,
@@ -29,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        epilog=choices_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=output_path, default=Path("out/scenarios"), help="directory for scenarios.md/.json")
     p.add_argument("--plant", type=plant_option, default="multibody", help="multibody (default) | reduced")
-    p.add_argument("--controller", action="append", default=None, help="controller(s); default: all")
+    p.add_argument("--controller", action="append", default=None, metavar="SPEC",
+                   help="controller(s), repeatable: a name, module:factory or file.py:factory; default: all built-in")
     add_params_options(p)
     p.set_defaults(func=run)
 
@@ -44,8 +46,10 @@ def run(args: argparse.Namespace) -> int:
     from ewb_mj.loop.scenarios import build_scenario
 
     params = params_from_args(args)
-    out = prepare_out_dir(args.out)
     controllers = args.controller or list(FORCE_CONTROLLER_NAMES)
+    for spec in controllers:
+        check_controller("--controller", spec)
+    out = prepare_out_dir(args.out)
     rows = []
     lines = ["| controller | scenario | direction | mu | rise 10-90 [s] | t95 [s] | overshoot [%] | "
              "ss error [%] | peak battery [A] | hold power [W] | ramp RMS [% of peak] | diagnosis |",

@@ -35,6 +35,7 @@ from ewb_mj.cli.common import (
     UsageError,
     add_params_options,
     check_choice,
+    check_controller,
     choices_epilog,
     dumps,
     finite_float,
@@ -72,7 +73,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run one closed-loop scenario; write timeseries.csv and summary.json",
                        epilog=choices_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", required=True, type=scenario_option, help="the scenario (listed below)")
-    p.add_argument("--controller", default="cascaded", help="the controller (listed below; default cascaded)")
+    p.add_argument("--controller", default="cascaded", metavar="SPEC",
+                   help="the controller: a name listed below, module:factory or file.py:factory (default cascaded)")
     p.add_argument("--plant", type=plant_option, default="multibody",
                    help="multibody (the MuJoCo model, default) | reduced (the paper's state-space model)")
     p.add_argument("--mu", type=finite_float, default=0.4, help="friction coefficient, 0 to 1.5 (default 0.4)")
@@ -92,7 +94,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the time series' file format: csv (default) | parquet")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--demand-file", metavar="FILE.csv", type=Path, default=None,
-                   help="force-demand profile replacing the scenario's: CSV with header t_s,demand_n")
+                   help="force-demand profile replacing the scenario's: CSV with columns t_s,demand_n (others "
+                        "ignored)")
+    p.add_argument("--demand-columns", metavar="t=COL,demand=COL", default=None,
+                   help="--demand-file: the names of its time and demand columns (default t_s, demand_n)")
     p.add_argument("--model", metavar="FILE.xml", type=Path, default=None,
                    help="simulate this MJCF caliper model instead of the one built from the parameters (mujoco plant)")
     p.add_argument("--voltage", type=finite_float, default=None,
@@ -108,10 +113,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def check_arguments(args: argparse.Namespace, force_range_n: float, supply_voltage_v: float = 12.0) -> None:
     """Validate the options; :class:`UsageError` naming the first problem."""
-    from ewb_mj.controllers import CONTROLLER_NAMES
-
     check_choice("--scenario", args.scenario, SCENARIO_NAMES, "scenario")
-    check_choice("--controller", args.controller, CONTROLLER_NAMES, "controller")
+    check_controller("--controller", args.controller)
     check_choice("--plant", args.plant, PLANT_KINDS)
     if args.direction not in DIRECTIONS:
         raise UsageError(f"--direction: must be forward or backward, got {args.direction!r}")
@@ -277,7 +280,7 @@ def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, s
 
 def _prepare(args: argparse.Namespace):
     """Validate every input and build the run (nothing written): (params, scenario, controller, plant)."""
-    from ewb_mj.loop.demand import read_demand_csv, with_demand
+    from ewb_mj.loop.demand import parse_column_map, read_demand_csv, with_demand
     from ewb_mj.loop.runner import make_plant
 
     params = params_from_args(args)
@@ -288,17 +291,29 @@ def _prepare(args: argparse.Namespace):
                                   load_torque_nm=getattr(args, "load_torque", None))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    if args.demand_columns is not None and args.demand_file is None:
+        raise UsageError("--demand-columns: needs --demand-file")
     if args.demand_file is not None:
         try:
-            profile = read_demand_csv(args.demand_file, params.force_sensor_range_n)
+            mapping = parse_column_map(args.demand_columns, "--demand-columns")
+            unused = sorted(set(mapping) - {"t", "demand"})
+            if unused:
+                raise UsageError(f"--demand-columns: only t and demand apply to a demand file, not {', '.join(unused)}")
+            profile = read_demand_csv(args.demand_file, params.force_sensor_range_n, mapping)
         except ValueError as exc:
-            raise UsageError(f"--demand-file {exc}") from None
+            message = str(exc)
+            raise UsageError(message if message.startswith("--demand-columns") else f"--demand-file {message}") \
+                from None
         scenario = with_demand(scenario, profile, str(args.demand_file), args.duration)
         if scenario.duration_s > 60:
             raise UsageError(f"--demand-file {args.demand_file}: the profile lasts {scenario.duration_s:g} s; "
                              "at most 60 s (or give --duration)")
+    from ewb_mj.controllers import ControllerSpecError
+
     try:
         controller = build_controller(args.controller, params, scenario, getattr(args, "voltage", None))
+    except ControllerSpecError as exc:
+        raise UsageError(f"--controller: {exc}") from None
     except (ImportError, AttributeError) as exc:
         raise UsageError(f"--controller {args.controller}: not available ({exc})") from None
     except (ValueError, ArithmeticError) as exc:

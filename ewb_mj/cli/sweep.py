@@ -46,7 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="robustness campaign: a grid of closed-loop runs; write results.csv and a map",
                        epilog=choices_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", required=True, type=scenario_option, help="scenario with a constant mu, e.g. step")
-    p.add_argument("--controller", required=True, help="controller registry name")
+    p.add_argument("--controller", required=True, metavar="SPEC",
+                   help="the controller: a name listed below, module:factory or file.py:factory")
     p.add_argument("--mu", required=True, metavar="START:STOP:COUNT", help="friction coefficients (0 to 1.5)")
     p.add_argument("--stiffness-scale", default="1", metavar="START:STOP:COUNT",
                    help="factor on the caliper stiffness (K_Cal, k1, k3); default 1")

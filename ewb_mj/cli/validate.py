@@ -7,7 +7,14 @@ import sys
 import time
 from pathlib import Path
 
-from ewb_mj.cli.common import UsageError, add_params_options, output_path, params_from_args, prepare_out_dir
+from ewb_mj.cli.common import (
+    UsageError,
+    add_params_options,
+    check_controller,
+    output_path,
+    params_from_args,
+    prepare_out_dir,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,6 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true", help="the short campaign (under 2 minutes on 2 cores)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--no-rerun", action="store_true", help="skip the Rerun recording of the representative case")
+    p.add_argument("--controller", action="append", default=None, metavar="SPEC",
+                   help="the closed-loop comparison's controller(s) (repeatable; a name, module:factory or "
+                        "file.py:factory); default: the four built-in force controllers")
     add_params_options(p)
     p.set_defaults(func=run)
 
@@ -43,12 +53,24 @@ def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     if args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
-    out = prepare_out_dir(args.out)
     cfg = full_config() if not args.quick else None
     if cfg is None:
         from ewb_mj.studies.validation import quick_config
 
         cfg = quick_config()
+    if args.controller:
+        import dataclasses
+
+        from ewb_mj.controllers import ControllerSpecError, make_controller
+
+        for spec in args.controller:
+            check_controller("--controller", spec)
+            try:
+                make_controller(spec, params)
+            except ControllerSpecError as exc:
+                raise UsageError(f"--controller: {exc}") from None
+        cfg = dataclasses.replace(cfg, controllers=tuple(dict.fromkeys(args.controller)))
+    out = prepare_out_dir(args.out)
     start = time.time()
     show = sys.stderr.isatty()
 

@@ -1,6 +1,7 @@
-"""A user's force-demand profile: ``simulate --demand-file FILE.csv``.
+"""A user's force-demand profile (``simulate --demand-file FILE.csv``) and measured series
+(``compare --measured FILE.csv``).
 
-File format: CSV with a header line and two columns, the time in seconds and
+File format: CSV with a header line naming the columns, the time in seconds and
 the clamp-force demand in newtons::
 
     t_s,demand_n
@@ -9,12 +10,13 @@ the clamp-force demand in newtons::
     0.05,10000
     0.5,10000
 
-The header must be exactly ``t_s,demand_n`` (blank lines and lines starting
-with ``#`` are skipped). Times start at or after 0 and never decrease; two
-rows with the same time make a step (the later one holds from that time on).
-Between rows the demand is interpolated linearly; after the last row it holds.
-Demands lie in ``[0, force_sensor_range_n]`` (the caliper's 90 kN range).
-Every problem is a :class:`DemandFileError` naming the file, the line and the field.
+The columns are found by name: ``t_s`` and ``demand_n`` unless a mapping names others
+(``--columns t=time,demand=F_soll``); further columns are ignored, so a bench log can be
+used as it is. Blank lines and lines starting with ``#`` are skipped. Times start at or
+after 0 and never decrease; two rows with the same time make a step (the later one holds
+from that time on). Between rows the demand is interpolated linearly; after the last row
+it holds. Demands lie in ``[0, force_sensor_range_n]`` (the caliper's 90 kN range).
+Every problem is a :class:`DemandFileError` naming the file, the line and the column.
 """
 
 from __future__ import annotations
@@ -23,10 +25,13 @@ import dataclasses
 import math
 from pathlib import Path
 
+import numpy as np
+
 from ewb_mj.files import read_user_text
 from ewb_mj.loop.scenarios import Profile, Scenario
 
-__all__ = ["DemandFileError", "read_demand_csv", "with_demand", "HEADER"]
+__all__ = ["DemandFileError", "read_demand_csv", "read_columns_csv", "parse_column_map", "with_demand", "HEADER",
+           "ROLES"]
 
 #: The header line of a demand file.
 HEADER = ("t_s", "demand_n")
@@ -50,61 +55,134 @@ def _number(text: str, where: str, name: str) -> float:
     return value
 
 
-def read_demand_csv(path: str | Path, force_range_n: float) -> Profile:
-    """Read and validate a demand file.
+#: The channels a file may give: role -> (default column name, unit, what it is).
+ROLES = {
+    "t": ("t_s", "s", "time"),
+    "demand": ("demand_n", "N", "clamp-force demand"),
+    "force": ("clamp_force_n", "N", "clamp force"),
+    "current": ("motor_current_a", "A", "motor current"),
+    "angle": ("motor_angle_rad", "rad", "motor angle"),
+}
+#: Plausible magnitudes of the measured channels (beyond them the unit is likely wrong).
+_CHANNEL_LIMITS = {"current": 1e3, "angle": 1e4}
+
+
+def parse_column_map(text: str | None, option: str = "--columns") -> dict[str, str]:
+    """``t=COL,demand=COL[,force=COL,current=COL,angle=COL]`` as ``{role: column}``
+    (the roles of :data:`ROLES`); :class:`DemandFileError` naming the problem."""
+    if text is None:
+        return {}
+    mapping: dict[str, str] = {}
+    for item in text.split(","):
+        role, sep, column = (part.strip() for part in item.partition("="))
+        if not sep or not role or not column:
+            raise DemandFileError(f"{option}: expected ROLE=COLUMN items separated by commas, got {item.strip()!r}")
+        if role not in ROLES:
+            raise DemandFileError(f"{option}: unknown role {role!r}; known: {', '.join(ROLES)}")
+        if role in mapping:
+            raise DemandFileError(f"{option}: {role} given twice")
+        mapping[role] = column
+    return mapping
+
+
+def read_columns_csv(path: str | Path, columns: dict[str, str], force_range_n: float,
+                     what: str = "demand file") -> dict[str, np.ndarray]:
+    """Read the mapped columns of a CSV file (others are ignored) and validate them.
 
     Parameters
     ----------
     path : the CSV file.
-    force_range_n : the actuator's force range, N (demands must lie in [0, it]).
+    columns : ``{role: column name}`` for the roles to read (:data:`ROLES`); ``t`` is always read.
+    force_range_n : the actuator's force range, N (demands lie in [0, it], forces in
+        [-0.1, 1.5] times it).
+    what : what the file is, for the messages.
 
     Returns
     -------
-    Profile
-        The demand against time (piecewise linear).
+    dict
+        ``{role: float array}``, one entry per row.
 
     Raises
     ------
     DemandFileError
-        The file is missing, unreadable, empty, has the wrong header, a malformed
-        row, a NaN or infinite value, a negative time, a time that decreases, or
-        a demand outside ``[0, force_range_n]``.
+        The file is missing, unreadable, empty, lacks a mapped column, has a malformed
+        row, a NaN or infinite value, a negative time, a time that decreases, or a value
+        outside its plausible range; the message names the file, line and column.
     """
     path = Path(path)
-    text = read_user_text(path, "demand file", DemandFileError)
+    columns = {"t": ROLES["t"][0], **columns}
+    text = read_user_text(path, what, DemandFileError)
     lines = [(i, line.strip()) for i, line in enumerate(text.splitlines(), start=1)]
     lines = [(i, line) for i, line in lines if line and not line.startswith("#")]
     if not lines:
-        raise DemandFileError(f"{path}: empty file (expected the header {','.join(HEADER)} and rows)")
+        raise DemandFileError(f"{path}: empty file (expected a header naming {','.join(columns.values())} "
+                              "and rows)")
     first_line, header = lines[0]
-    names = tuple(c.strip() for c in header.split(","))
-    if names != HEADER:
-        raise DemandFileError(f"{path}:{first_line}: header: expected {','.join(HEADER)}, got {header!r}")
+    names = [c.strip() for c in header.split(",")]
+    where_header = f"{path}:{first_line}: header"
+    position: dict[str, int] = {}
+    for role, name in columns.items():
+        if name not in names:
+            raise DemandFileError(f"{where_header}: no column {name!r} ({ROLES[role][2]}); the header has "
+                                  f"{', '.join(names)[:200]} (map the columns with --columns ROLE=COLUMN)")
+        position[role] = names.index(name)
     rows = lines[1:]
     if not rows:
         raise DemandFileError(f"{path}: no data rows after the header")
     if len(rows) > MAX_ROWS:
         raise DemandFileError(f"{path}: {len(rows)} rows, at most {MAX_ROWS}")
-    times: list[float] = []
-    values: list[float] = []
+    values: dict[str, list[float]] = {role: [] for role in columns}
+    times = values["t"]
     for i, line in rows:
         where = f"{path}:{i}"
         cells = line.split(",")
-        if len(cells) != 2:
-            raise DemandFileError(f"{where}: expected 2 columns ({','.join(HEADER)}), got {len(cells)}")
-        t = _number(cells[0], where, "t_s")
-        f = _number(cells[1], where, "demand_n")
+        if len(cells) != len(names):
+            raise DemandFileError(f"{where}: expected {len(names)} columns ({header[:200]}), got {len(cells)}")
+        for role, j in position.items():
+            values[role].append(_number(cells[j], where, columns[role]))
+        t = times[-1]
         if t < 0:
-            raise DemandFileError(f"{where}: t_s: must be >= 0 s, got {t:g}")
-        if times and t < times[-1]:
-            raise DemandFileError(f"{where}: t_s: time goes backwards ({t:g} s after {times[-1]:g} s); "
+            raise DemandFileError(f"{where}: {columns['t']}: must be >= 0 s, got {t:g}")
+        if len(times) > 1 and t < times[-2]:
+            raise DemandFileError(f"{where}: {columns['t']}: time goes backwards ({t:g} s after {times[-2]:g} s); "
                                   f"times must not decrease")
-        if not 0.0 <= f <= force_range_n:
-            raise DemandFileError(f"{where}: demand_n: {f:g} N is outside the actuator's range "
-                                  f"[0, {force_range_n:g}] N (force_sensor_range_n)")
-        times.append(t)
-        values.append(f)
-    return Profile(tuple(times), tuple(values))
+        if "demand" in values:
+            f = values["demand"][-1]
+            if not 0.0 <= f <= force_range_n:
+                raise DemandFileError(f"{where}: {columns['demand']}: {f:g} N is outside the actuator's range "
+                                      f"[0, {force_range_n:g}] N (force_sensor_range_n)")
+        if "force" in values:
+            f = values["force"][-1]
+            if not -0.1 * force_range_n <= f <= 1.5 * force_range_n:
+                raise DemandFileError(f"{where}: {columns['force']}: {f:g} N is far outside the caliper's range "
+                                      f"[0, {force_range_n:g}] N: is the unit N?")
+        for role, limit in _CHANNEL_LIMITS.items():
+            if role in values and abs(values[role][-1]) > limit:
+                raise DemandFileError(f"{where}: {columns[role]}: {values[role][-1]:g} {ROLES[role][1]} is beyond "
+                                      f"a plausible {ROLES[role][2]} (|value| <= {limit:g} {ROLES[role][1]}): "
+                                      f"is the unit {ROLES[role][1]}?")
+    return {role: np.asarray(v, dtype=float) for role, v in values.items()}
+
+
+def read_demand_csv(path: str | Path, force_range_n: float, columns: dict[str, str] | None = None) -> Profile:
+    """Read and validate a demand file: its time and demand columns (``t_s``, ``demand_n``
+    unless ``columns`` maps them), as a piecewise-linear profile.
+
+    Parameters
+    ----------
+    path : the CSV file.
+    force_range_n : the actuator's force range, N (demands must lie in [0, it]).
+    columns : ``{"t": name, "demand": name}``, the column names (default ``t_s``, ``demand_n``).
+
+    Raises
+    ------
+    DemandFileError
+        See :func:`read_columns_csv`.
+    """
+    mapping = {"demand": ROLES["demand"][0], **(columns or {})}
+    mapping = {role: name for role, name in mapping.items() if role in ("t", "demand")}
+    data = read_columns_csv(path, mapping, force_range_n)
+    return Profile(tuple(data["t"].tolist()), tuple(data["demand"].tolist()))
 
 
 def with_demand(scenario: Scenario, demand: Profile, source: str, duration_s: float | None = None) -> Scenario:

@@ -33,6 +33,7 @@ import numpy as np
 from ewb_mj.loop.scenarios import Scenario
 
 __all__ = [
+    "fit_percent",
     "step_metrics",
     "hold_power_w",
     "ramp_rms_error",
@@ -41,6 +42,17 @@ __all__ = [
     "read_timeseries_csv",
     "timeseries_csv",
 ]
+
+
+def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
+    """The normalised fit ``100 (1 - ||y - y_hat|| / ||y - mean(y)||)``, %: 100 for a perfect match,
+    0 for ``y_hat`` no better than ``y``'s mean; ``y`` the reference (the multibody trace, the
+    measurement). NaN for a constant ``y``."""
+    y, y_hat = np.asarray(y, dtype=float), np.asarray(y_hat, dtype=float)
+    den = np.linalg.norm(y - y.mean())
+    if den == 0:
+        return math.nan
+    return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / den))
 
 
 def _first_crossing(t: np.ndarray, x: np.ndarray, level: float, rising: bool, t0: float) -> float:

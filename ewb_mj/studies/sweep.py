@@ -191,7 +191,8 @@ class CampaignSpec:
     Attributes
     ----------
     scenario : scenario name (:data:`ewb_mj.loop.scenarios.SCENARIO_NAMES`), one with a constant mu.
-    controller : controller registry name.
+    controller : controller spec: a registry name, a plug-in's name, ``module:factory`` or
+        ``file.py:factory`` (:mod:`ewb_mj.controllers.registry`).
     mu : friction coefficients.
     stiffness_scale : caliper stiffness factors.
     directions : braking directions.
@@ -230,6 +231,11 @@ class CampaignSpec:
         d.pop("batch_size")
         d["sets"] = [[n, list(v)] for n, v in self.sets]
         d["base_params"] = self.base().to_dict()
+        from ewb_mj.controllers.registry import source_digest
+
+        digest = source_digest(self.controller)
+        if digest is not None:  # a controller file: its content is part of the campaign
+            d["controller_source_sha256"] = digest
         return json.loads(json.dumps(d))
 
     def scenario_for(self, direction: str, params: BrakeParameters, mus: Sequence[float]) -> Scenario:
@@ -286,12 +292,17 @@ def plan_batches(spec: CampaignSpec, cases: Sequence[Case] | None = None) -> lis
 
 def validate(spec: CampaignSpec) -> None:
     """Check a campaign before anything runs; ValueError naming the first problem."""
-    from ewb_mj.controllers import CONTROLLER_NAMES
+    from ewb_mj.controllers import ControllerSpecError, load_factory
+    from ewb_mj.controllers.registry import is_builtin
 
     if spec.scenario not in SCENARIO_NAMES:
         raise ValueError(f"--scenario: unknown scenario {spec.scenario!r}; known: {', '.join(SCENARIO_NAMES)}")
-    if spec.controller not in CONTROLLER_NAMES:
-        raise ValueError(f"--controller: unknown controller {spec.controller!r}; known: {', '.join(CONTROLLER_NAMES)}")
+    try:
+        load_factory(spec.controller)
+        if not is_builtin(spec.controller):  # a user's factory that fails does so before anything is written
+            make_controller_for(spec)
+    except ControllerSpecError as exc:
+        raise ValueError(f"--controller: {exc}") from None
     if spec.plant not in PLANTS:
         raise ValueError(f"--plant: must be one of {', '.join(PLANTS)}, got {spec.plant!r}")
     if not spec.directions or any(d not in DIRECTIONS for d in spec.directions):
@@ -553,7 +564,12 @@ def _run_dask(spec: CampaignSpec, todo: list[tuple[int, ...]], results: ResultsF
         client = Client(scheduler)
     ran = 0
     try:
-        controller = client.scatter(make_controller_for(spec), broadcast=True)
+        from ewb_mj.controllers.registry import is_builtin
+
+        # A user's controller is built on each worker from its spec (its module may not
+        # pickle by reference there); a built-in is built once and broadcast.
+        controller = client.scatter(make_controller_for(spec), broadcast=True) if is_builtin(spec.controller) \
+            else None
         futures = [client.submit(run_batch, spec, batch, controller, 1, pure=False) for batch in todo]
         for fut in as_completed(futures):
             rows = fut.result()

@@ -38,7 +38,7 @@ from ewb_mj.model.params import BrakeParameters
 from ewb_mj.model.reduced import max_holdable_force_n, reduced_model
 from ewb_mj.plants.multibody import SimulationDiverged
 from ewb_mj.studies.linearise import SCREW_BRANCHES, linearise_multibody, screw_branch_efficiency
-from ewb_mj.studies.metrics import timeseries_csv
+from ewb_mj.studies.metrics import fit_percent, timeseries_csv
 
 __all__ = ["ValidationConfig", "quick_config", "full_config", "fit_percent", "run_validation",
            "compare_linearisation", "open_loop_chirp", "closed_loop_case", "frequency_response"]
@@ -115,15 +115,6 @@ def full_config() -> ValidationConfig:
 def baseline_parameters(p: BrakeParameters) -> BrakeParameters:
     """The small-signal baseline: linear caliper, ideal screw."""
     return p.replace(caliper_stiffness_law="linear", screw_model="ideal")
-
-
-def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
-    """``100 (1 - ||y - y_hat|| / ||y - mean(y)||)``, %; y the multibody trace."""
-    y, y_hat = np.asarray(y, dtype=float), np.asarray(y_hat, dtype=float)
-    den = np.linalg.norm(y - y.mean())
-    if den == 0:
-        return math.nan
-    return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / den))
 
 
 def frequency_response(a: np.ndarray, b: np.ndarray, c: np.ndarray, dt_s: float, freqs_hz: np.ndarray) -> np.ndarray:
