@@ -139,7 +139,7 @@ def _build(p: BrakeParameters, meshdir: str, visual_meshes: bool, disc_mode: str
     spec = mujoco.MjSpec()
     spec.modelname = "ewb_caliper"
     spec.comment = _HEADER
-    # The compiler settings first: each element takes a copy of them when it is added.
+    # Angles in radians; limits follow from the ranges given.
     spec.compiler.degree = False
     spec.compiler.autolimits = True
     spec.compiler.meshdir = meshdir
@@ -375,7 +375,8 @@ def caliper_spec(p: BrakeParameters, *, meshdir: str = "../meshes", visual_meshe
 
 
 _TAG = re.compile(r'^(?P<indent> *)<(?P<tag>\w+)\b')
-_NAME = re.compile(r'\b(?:name|class)="(?P<name>[^"]*)"')
+_NAME = re.compile(r' name="(?P<name>[^"]*)"')
+_CLASS = re.compile(r' class="(?P<name>[^"]*)"')
 
 
 def _with_comments(xml: str, notes: _Notes) -> str:
@@ -393,8 +394,8 @@ def _with_comments(xml: str, notes: _Notes) -> str:
         m = _TAG.match(line)
         if m:
             tag, indent = m["tag"], m["indent"]
-            name = _NAME.search(line)
-            key = (tag, name["name"] if name and tag != "option" else "")
+            name = _CLASS.search(line) if tag == "default" else _NAME.search(line)
+            key = (tag, name["name"] if name else "")
             if key in notes and key not in placed:
                 placed.add(key)
                 lines = notes[key]
