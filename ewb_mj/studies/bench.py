@@ -236,6 +236,8 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
         kinds = {"compiled": (lambda s: MujocoPlant(p, s.batch_size), True),
                  "python": (lambda s: MujocoPlant(p, s.batch_size), False),
                  "batch": (lambda s: BatchMujocoPlant(p, s.batch_size, nthread=1), True)}
+        if ctrl.native_parts() is None:  # no compiled step: only the Python loop can run it
+            del kinds["compiled"]
         runs = [closed_loop(p, ctrl, f, loop_s, native=native) for f, native in kinds.values()]
         for run in runs:
             run()  # compile (or load) the kernels, warm the caches
@@ -368,12 +370,13 @@ def format_table(r: dict) -> str:
     b = r["bare_physics"]
     lines.append(f"bare physics: {b['us_per_step']:.2f} us per mj_step  ({b['realtime_factor']:.2f}x real time; "
                  f"CPU {b['cpu_us_per_step']:.2f} us)")
-    lines += ["", "closed loop, one simulation (step scenario)",
-              f"  {'controller':22s} {'plant':8s} {'x real time':>11s} {'us/step':>9s} {'wall/bare':>10s} "
+    width = max([22, *(len(name) for name in r["closed_loop"])])
+    lines += ["", "closed loop, one simulation (step scenario; loop: compiled, Python, or the batched plant's)",
+              f"  {'controller':{width}s} {'loop':8s} {'x real time':>11s} {'us/step':>9s} {'wall/bare':>10s} "
               f"{'cpu us/step':>12s}"]
     for name, entry in r["closed_loop"].items():
         for kind, e in entry.items():
-            lines.append(f"  {name:22s} {kind:8s} {e['realtime_factor']:11.3f} {e['us_per_step']:9.1f} "
+            lines.append(f"  {name:{width}s} {kind:8s} {e['realtime_factor']:11.3f} {e['us_per_step']:9.1f} "
                          f"{e['wall_over_bare']:10.2f} {e['cpu_us_per_step']:12.1f}")
     lines += ["", f"batched (cascaded, {m['nthread']} threads): simulated s per wall s",
               f"  {'batch':>6s} {'closed loop':>12s} {'bare':>9s} {'us/sim-step':>12s} {'python %':>9s} "
