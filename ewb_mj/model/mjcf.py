@@ -112,8 +112,8 @@ class _Notes(dict):
 def _build(p: BrakeParameters, meshdir: str, visual_meshes: bool, disc_mode: str,
            modelfiledir: Path | None) -> tuple[mujoco.MjSpec, _Notes]:
     """The caliper's spec and the comments of its file (see :func:`caliper_spec`)."""
-    if disc_mode not in ("bench", "free"):
-        raise ValueError(f"disc_mode: must be bench or free, got {disc_mode!r}")
+    if disc_mode not in ("bench", "free", "vehicle"):
+        raise ValueError(f"disc_mode: must be bench, free or vehicle, got {disc_mode!r}")
     g = caliper_geometry(p)
     a = p.wedge_angle_rad
     r_disc = p.disc_radius_m
@@ -210,11 +210,25 @@ def _build(p: BrakeParameters, meshdir: str, visual_meshes: bool, disc_mode: str
         joint(disc, "disc_rotation", _J.mjJNT_HINGE, (0, 1, 0), armature=_r(p.rig_inertia_kg_m2))
         notes.add("joint", "disc_rotation",
                   f"Free rig: its rotating inertia {_n(p.rig_inertia_kg_m2)} kg m^2 as armature.")
+    elif disc_mode == "vehicle":
+        joint(disc, "disc_rotation", _J.mjJNT_HINGE, (0, 1, 0), armature=_r(p.wheel_inertia_kg_m2))
+        notes.add("joint", "disc_rotation",
+                  f"Quarter car: the wheel and tyre turn with the disc ({_n(p.wheel_inertia_kg_m2)} kg m^2 as",
+                  "armature); the road acts on them through the tyre (tyre_slip below).")
     else:
         joint(disc, "disc_rotation", _J.mjJNT_HINGE, (0, 1, 0))
     geom(disc, collision, "disc_collision", type=_G.mjGEOM_CYLINDER, size=_rv(r_disc, 0.5 * p.disc_thickness_m, 0),
          zaxis=[0, 1, 0])
     visual_geom(disc, "disc")
+
+    if disc_mode == "vehicle":
+        vehicle = body(world, "vehicle", pos=(0, 0, _r(-p.wheel_radius_m)), mass=_r(p.vehicle_mass_kg),
+                       inertia=(1.0, 1.0, 1.0))
+        joint(vehicle, "vehicle_x", _J.mjJNT_SLIDE, (1, 0, 0))
+        notes.add("body", "vehicle",
+                  f"Quarter car: the vehicle's mass share {_n(p.vehicle_mass_kg)} kg on a longitudinal slide",
+                  "at the tyre's contact patch. The caliper rides on it; its inertial loads at a few g",
+                  "(a few N on the wedge) are left out, as gravity is.")
 
     # Caliper housing inertia about its own frame is not relevant (the housing
     # only slides); a box of its mass stands for it.
@@ -312,6 +326,14 @@ def _build(p: BrakeParameters, meshdir: str, visual_meshes: bool, disc_mode: str
               "the slip, with the reaction on the disc. Once it stops it sticks on its shear",
               "spring (pad_*_friction below) until the spring's force exceeds mu_s N.")
 
+    if disc_mode == "vehicle":
+        tyre = spec.add_tendon(name="tyre_slip")
+        tyre.wrap_joint("vehicle_x", 1.0)
+        tyre.wrap_joint("disc_rotation", _r(-p.wheel_radius_m))
+        notes.add("fixed", "tyre_slip",
+                  f"Tyre slip coordinate: its velocity v - omega R (R = {_n(p.wheel_radius_m)} m) is the",
+                  "contact patch's slip velocity, positive when the wheel is slower than the car.")
+
     def actuator(name: str, target: str, trntype=_T.mjTRN_JOINT, **kw):
         return spec.add_actuator(name=name, target=target, trntype=trntype, **kw)
 
@@ -336,6 +358,15 @@ def _build(p: BrakeParameters, meshdir: str, visual_meshes: bool, disc_mode: str
               "length + biasprm[2] velocity along its slip tendon, set by the loop while the pad",
               "sticks (zero while it slides). The discrete integrator treats the spring implicitly.",
               "The linearisation (ewb_mj.studies.linearise) differentiates a friction force through it.")
+    if disc_mode == "vehicle":
+        tyre_force = actuator("tyre_force", "tyre_slip", _T.mjTRN_TENDON)
+        tyre_force.gainprm[0] = 1
+        tyre_force.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        tyre_force.biasprm[:3] = 0
+        notes.add("general", "tyre_force",
+                  "The tyre's longitudinal force along tyre_slip, Burckhardt's mu(slip) times the wheel",
+                  "load (ewb_mj.model.tyre), set every step by the loop: its local slope as an implicit",
+                  "damping (biasprm[2]) and the rest as ctrl, so the stiff slip law is stable at this step.")
     actuator("disc_speed", "disc_rotation").set_to_velocity(kv=1e5 if disc_mode == "bench" else 0.0)
     notes.add("velocity", "disc_speed", "Roller bench: the drum's speed control holds the disc speed (rad/s).")
 

@@ -89,6 +89,13 @@ class BrakeParameters:
     rig_inertia_kg_m2: float = _f(36.0, "rotating rig inertia at the disc: 400 kg at 0.3 m rolling radius (assumed)")
     wheel_radius_m: float = _f(0.3, "rolling radius used to express rig speed in km/h (assumed)")
     bench_disc_speed_rad_s: float = _f(36.0, "roller-bench disc speed: about 5 m/s at r_eff (assumed)")
+    # --- quarter car (the vehicle scenarios) --------------------------------------
+    vehicle_mass_kg: float = _f(400.0, "the vehicle's mass share on this wheel (quarter car; the rig's 36 kg m^2 "
+                                       "at the 0.3 m rolling radius)")
+    wheel_inertia_kg_m2: float = _f(1.0, "wheel and tyre inertia on the disc's axis, besides the disc's (assumed)")
+    tyre_slip_speed_floor_m_s: float = _f(
+        0.1, "the wheel slip's smallest denominator: below it the tyre force is viscous in the slip velocity")
+    gravity_m_s2: float = _f(9.81, "gravitational acceleration: the wheel load is vehicle_mass_kg times it")
     pad_friction_lag_s: float = _f(5e-4, "time constant of the pad normal force seen by the friction law")
     static_friction_ratio: float = _f(1.0, "mu_s / mu: static over kinetic pad friction (in [1, 2])")
     pad_stick_speed_m_s: float = _f(

@@ -48,10 +48,11 @@ from ewb_mj.plants.kernels import (
     plant_config,
     plant_index,
 )
+from ewb_mj.plants.vehicle import QuarterCar, VehicleLog, tyre_linearisation
 
 __all__ = ["MujocoPlant", "compile_model", "DISC_MODES", "ModelFileError", "SimulationDiverged", "quiet_warnings"]
 
-DISC_MODES = ("bench", "free")
+DISC_MODES = ("bench", "free", "vehicle")
 
 
 
@@ -143,7 +144,7 @@ class MujocoPlant(BrakePlant):
 
     def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
                  disc_mode: str = "bench", seed: int | None = 0, model_path: str | Path | None = None,
-                 bindings_step: bool | None = None) -> None:
+                 bindings_step: bool | None = None, car: QuarterCar | None = None) -> None:
         super().__init__(params, batch_size, control_period_s, seed)
         #: Whether MuJoCo is stepped through the bindings (no compiled mj_step, no compiled loop).
         self.bindings_step = bool(model_path is not None or SEAM_PROBLEM is not None) if bindings_step is None \
@@ -176,6 +177,14 @@ class MujocoPlant(BrakePlant):
         self._slip_tendons = [m.tendon("pad_inner_slip").id, m.tendon("pad_outer_slip").id]
         self._spindle_dof = m.joint("spindle_rotation").dofadr[0]
         self.pad_normal_n = np.zeros((self.batch_size, 2))
+        #: The quarter car (``disc_mode="vehicle"``): its constants, and the log of its signals.
+        self.car = car if disc_mode == "vehicle" else None
+        if disc_mode == "vehicle" and car is None:
+            raise ValueError("disc_mode vehicle: needs the quarter car (car=...)")
+        if self.car is not None:
+            self._tyre_act = m.actuator("tyre_force").id
+            self._vehicle_dof = m.joint("vehicle_x").dofadr[0]
+            self._vehicle_q = m.joint("vehicle_x").qposadr[0]
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
         self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
         self._bridge_q = self._q["caliper_bridge"]
@@ -218,7 +227,24 @@ class MujocoPlant(BrakePlant):
         self.pad_stuck = np.zeros((self.batch_size, 2), dtype=np.bool_)
         self._pad_anchor = np.zeros((self.batch_size, 2, 3))
         self.last_voltage_v = np.zeros(self.batch_size)
+        self.vehicle = VehicleLog(self.car, self.batch_size) if self.car is not None else None
         return self.measure()
+
+    def set_vehicle_speed(self, speed_m_s: np.ndarray | float) -> None:
+        """The quarter car's speed, m/s, with the wheel rolling (``omega R = v``)."""
+        speed = np.broadcast_to(np.asarray(speed_m_s, dtype=float), (self.batch_size,))
+        for mb, d, v in zip(self.models, self.data, speed):
+            d.qvel[self._vehicle_dof] = v
+            d.qvel[self._disc_dof] = v / self.car.wheel_radius_m
+            mujoco.mj_forward(mb, d)
+
+    @property
+    def vehicle_speed_m_s(self) -> np.ndarray:
+        return np.array([d.qvel[self._vehicle_dof] for d in self.data])
+
+    @property
+    def vehicle_distance_m(self) -> np.ndarray:
+        return np.array([d.qpos[self._vehicle_q] for d in self.data])
 
     def set_disc_speed(self, speed_rad_s: np.ndarray | float) -> None:
         speed = np.broadcast_to(np.asarray(speed_rad_s, dtype=float), (self.batch_size,))
@@ -247,6 +273,8 @@ class MujocoPlant(BrakePlant):
         # The per-step work is compiled (ewb_mj.plants.kernels.advance_caliper): the lagged
         # normal forces, the pads' and the screw's dry-friction bounds, mj_step.
         for b, views in enumerate(self._views):
+            if self.car is not None:
+                tyre = self._tyre_before_step(b)
             if self.bindings_step:
                 self._advance_through_bindings(b, float(motor_voltage_v[b]))
             else:
@@ -254,8 +282,28 @@ class MujocoPlant(BrakePlant):
                                 float(self.friction_coefficient[b]))
             d = self.data[b]
             self.pad_normal_n[b] = (d.sensordata[self._touch[0]], d.sensordata[self._touch[1]])
+            if self.car is not None:
+                self._tyre_after_step(b, *tyre)
         self._steps += 1
         self._check_divergence(full=self._steps % self._check_every == 0)
+
+    def _tyre_before_step(self, b: int) -> tuple[float, float]:
+        """The tyre force of member ``b`` for the next step, as MuJoCo takes it: the slip law's
+        slope as the ``tyre_force`` actuator's implicit damping, the rest as its control
+        (:func:`ewb_mj.plants.vehicle.tyre_linearisation`); returns ``(g, c)``."""
+        d, mb = self.data[b], self.models[b]
+        g, c = tyre_linearisation(self.car, d.qvel[self._vehicle_dof], d.qvel[self._disc_dof],
+                                  d.qpos[self._vehicle_q])
+        mb.actuator_biasprm[self._tyre_act, 2] = -c
+        d.ctrl[self._tyre_act] = g
+        return g, c
+
+    def _tyre_after_step(self, b: int, g: float, c: float) -> None:
+        d = self.data[b]
+        v, w = d.qvel[self._vehicle_dof], d.qvel[self._disc_dof]
+        force = g - c * (v - w * self.car.wheel_radius_m)  # what acted, at the step's end velocities
+        torque = pad_friction_torque_nm(d.qfrc_constraint, d.qfrc_passive, self._index)
+        self.vehicle.after_step(b, v, w, force, torque, self.control_period_s)
 
     def _advance_through_bindings(self, b: int, motor_voltage_v: float) -> None:
         """:func:`~ewb_mj.plants.kernels.advance_caliper` with ``mujoco.mj_step`` of the bindings:

@@ -20,6 +20,7 @@ import numpy as np
 from ewb_mj.model.params import BrakeParameters
 from ewb_mj.model.reduced import ReducedModel, reduced_model, screw_torque_factors
 from ewb_mj.plants.interface import BrakePlant, Measurement
+from ewb_mj.plants.vehicle import QuarterCar, VehicleLog, reduced_wheel_step
 
 __all__ = ["ReducedPlant", "region_screw_efficiency", "reduced_advance", "reduced_clamp_force_n",
            "reduced_brake_torque_nm", "free_disc_speed_rad_s"]
@@ -94,10 +95,14 @@ class ReducedPlant(BrakePlant):
 
     def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
                  operating_clamp_force_n: float = 10e3, screw_efficiency: float | None = None, disc_mode: str = "bench",
-                 seed: int | None = 0) -> None:
+                 seed: int | None = 0, car: QuarterCar | None = None) -> None:
         super().__init__(params, batch_size, control_period_s, seed)
-        if disc_mode not in ("bench", "free"):
-            raise ValueError(f"disc_mode: must be bench or free, got {disc_mode!r}")
+        if disc_mode not in ("bench", "free", "vehicle"):
+            raise ValueError(f"disc_mode: must be bench, free or vehicle, got {disc_mode!r}")
+        if disc_mode == "vehicle" and car is None:
+            raise ValueError("disc_mode vehicle: needs the quarter car (car=...)")
+        #: The quarter car (``disc_mode="vehicle"``): the wheel and the vehicle on the tyre.
+        self.car = car if disc_mode == "vehicle" else None
         self.operating_clamp_force_n = float(operating_clamp_force_n)
         self.screw_efficiency = None if screw_efficiency is None else float(screw_efficiency)
         self.disc_mode = disc_mode
@@ -131,7 +136,24 @@ class ReducedPlant(BrakePlant):
         self.time_s = 0.0
         self.last_voltage_v = np.zeros(self.batch_size)
         self._disc_angle = np.zeros(self.batch_size)
+        self._vehicle = np.zeros((self.batch_size, 2))  # speed, m/s, and distance, m
+        self._wheel_brake_torque_nm = np.zeros(self.batch_size)  # the pads' torque in the last step (vehicle)
+        self.vehicle = VehicleLog(self.car, self.batch_size) if self.car is not None else None
         return self.measure()
+
+    def set_vehicle_speed(self, speed_m_s: np.ndarray | float) -> None:
+        """The quarter car's speed, m/s, with the wheel rolling (``omega R = v``)."""
+        speed = np.broadcast_to(np.asarray(speed_m_s, dtype=float), (self.batch_size,))
+        self._vehicle[:, 0] = speed
+        self._disc = speed / self.car.wheel_radius_m
+
+    @property
+    def vehicle_speed_m_s(self) -> np.ndarray:
+        return self._vehicle[:, 0].copy()
+
+    @property
+    def vehicle_distance_m(self) -> np.ndarray:
+        return self._vehicle[:, 1].copy()
 
     def set_disc_speed(self, speed_rad_s: np.ndarray | float) -> None:
         self._disc = np.broadcast_to(np.asarray(speed_rad_s, dtype=float), (self.batch_size,)).copy()
@@ -154,10 +176,25 @@ class ReducedPlant(BrakePlant):
             reduced_advance(x_new[b], ad, bd, ed, float(motor_voltage_v[b]), scratch)
         self._x = x_new
         self._disc_angle = self._disc_angle + self._disc * self.control_period_s
-        if self.disc_mode == "free":
+        if self.car is not None:
+            self._advance_vehicle()
+        elif self.disc_mode == "free":
             torque = self.brake_torque_nm
             self._disc = np.array([free_disc_speed_rad_s(w, tq, self.free_disc_inertia_kg_m2, self.control_period_s)
                                    for w, tq in zip(self._disc.tolist(), torque.tolist(), strict=True)])
+
+    def _advance_vehicle(self) -> None:
+        """The wheel and the vehicle on the tyre (:func:`ewb_mj.plants.vehicle.reduced_wheel_step`),
+        the pads' torque limit ``2 mu F_N r_eff`` at the new clamp force."""
+        dt, r_eff = self.control_period_s, self.params.effective_radius_m
+        limits = 2.0 * self.friction_coefficient * self.clamp_force_n * r_eff
+        for b in range(self.batch_size):
+            v, x = self._vehicle[b]
+            v_next, w_next, force, torque = reduced_wheel_step(self.car, v, self._disc[b], x, limits[b], dt)
+            self._vehicle[b] = (v_next, x + v_next * dt)
+            self._disc[b] = w_next
+            self.vehicle.after_step(b, v_next, w_next, force, torque, dt)
+            self._wheel_brake_torque_nm[b] = torque
 
     @property
     def true_state(self) -> np.ndarray:
@@ -179,6 +216,8 @@ class ReducedPlant(BrakePlant):
 
     @property
     def brake_torque_nm(self) -> np.ndarray:
+        if self.car is not None:  # the pads' torque of the last step, a stuck wheel's holding torque included
+            return self._wheel_brake_torque_nm.copy()
         r = self.params.effective_radius_m
         return np.array([reduced_brake_torque_nm(mu, f, r, w) for mu, f, w in
                          zip(self.friction_coefficient.tolist(), self.clamp_force_n.tolist(), self._disc.tolist(),

@@ -1,0 +1,153 @@
+"""The quarter car's tyre and road, shared by the multibody and the reduced plant.
+
+The wheel turns with the disc (speed ``omega``, rolling radius ``R``); the vehicle's mass
+share ``m`` rides on a longitudinal slide (speed ``v``). The tyre's force on the vehicle is
+
+    f = -N mu(s),     s = (v - omega R) / max(|v|, |omega R|, v_floor),   N = m g
+
+with Burckhardt's ``mu(s)`` of the road surface under the vehicle
+(:mod:`ewb_mj.model.tyre`); its reaction turns the wheel forward (``+R N mu(s)``).
+
+Numerics. The slip law is stiff: its slope ``N mu'(s) / max(|v|, |omega R|, v_floor)``
+reaches 1e6 N/(m/s) near standstill. Both plants therefore split the force into its
+local slope, treated implicitly, and an explicit remainder: ``f(u) ~ g - c u`` with the
+slip velocity ``u = v - omega R``, ``c = max(N mu'(s) / D, 0)`` and ``g = f_k + c u_k``.
+The multibody plant hands ``c`` to MuJoCo as the ``tyre_force`` actuator's velocity bias
+(integrated implicitly by the discrete integrator) and ``g`` as its control; the reduced
+plant solves the same linearisation for the wheel and the vehicle together
+(:func:`reduced_wheel_step`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from ewb_mj.model.params import BrakeParameters
+from ewb_mj.model.tyre import SURFACES, burckhardt_mu, burckhardt_slope, wheel_slip
+
+__all__ = ["QuarterCar", "quarter_car", "surface_index", "tyre_force_n", "tyre_linearisation", "reduced_wheel_step",
+           "kinetic_energy_j", "VehicleLog"]
+
+
+class QuarterCar(NamedTuple):
+    """The quarter car's constants (SI units).
+
+    ``surfaces``: (n, 3) Burckhardt coefficients, ``surface_from_m``: (n,) where each starts
+    (the first at 0 m), along the vehicle's travel.
+    """
+
+    vehicle_mass_kg: float
+    wheel_inertia_kg_m2: float  # everything that turns with the wheel: disc, wheel, tyre
+    wheel_radius_m: float
+    wheel_load_n: float
+    slip_speed_floor_m_s: float
+    surfaces: np.ndarray
+    surface_from_m: np.ndarray
+
+
+def quarter_car(p: BrakeParameters, surfaces: tuple[tuple[str, float], ...] = (("dry", 0.0),)) -> QuarterCar:
+    """The :class:`QuarterCar` of a parameter set on a sequence of ``(surface, from_m)``."""
+    return QuarterCar(
+        vehicle_mass_kg=p.vehicle_mass_kg,
+        wheel_inertia_kg_m2=p.wheel_inertia_kg_m2 + 0.5 * p.disc_mass_kg * p.disc_radius_m**2,
+        wheel_radius_m=p.wheel_radius_m,
+        wheel_load_n=p.vehicle_mass_kg * p.gravity_m_s2,
+        slip_speed_floor_m_s=p.tyre_slip_speed_floor_m_s,
+        surfaces=np.array([SURFACES[name] for name, _ in surfaces], dtype=float),
+        surface_from_m=np.array([start for _, start in surfaces], dtype=float),
+    )
+
+
+def surface_index(car: QuarterCar, distance_m: float) -> int:
+    """The surface under the tyre after ``distance_m`` of travel (``|distance|``)."""
+    i = 0
+    for j in range(car.surface_from_m.shape[0]):
+        if abs(distance_m) >= car.surface_from_m[j]:
+            i = j
+    return i
+
+
+def tyre_force_n(car: QuarterCar, vehicle_speed_m_s: float, wheel_speed_rad_s: float,
+                 distance_m: float) -> tuple[float, float]:
+    """The tyre's force on the vehicle, N (negative while braking forward), and the slip."""
+    c1, c2, c3 = car.surfaces[surface_index(car, distance_m)]
+    s = wheel_slip(vehicle_speed_m_s, wheel_speed_rad_s * car.wheel_radius_m, car.slip_speed_floor_m_s)
+    return -car.wheel_load_n * burckhardt_mu(s, c1, c2, c3), s
+
+
+def tyre_linearisation(car: QuarterCar, vehicle_speed_m_s: float, wheel_speed_rad_s: float,
+                       distance_m: float) -> tuple[float, float]:
+    """``(g, c)``: the tyre force as ``g - c u`` about the present slip velocity ``u``, with
+    ``c >= 0`` the law's local slope (N per m/s), ``g`` the explicit remainder (N)."""
+    v, w_r = vehicle_speed_m_s, wheel_speed_rad_s * car.wheel_radius_m
+    c1, c2, c3 = car.surfaces[surface_index(car, distance_m)]
+    scale = max(abs(v), abs(w_r), car.slip_speed_floor_m_s)
+    s = (v - w_r) / scale
+    force = -car.wheel_load_n * burckhardt_mu(s, c1, c2, c3)
+    slope = max(car.wheel_load_n * burckhardt_slope(s, c1, c2, c3) / scale, 0.0)
+    return force + slope * (v - w_r), slope
+
+
+def reduced_wheel_step(car: QuarterCar, vehicle_speed_m_s: float, wheel_speed_rad_s: float, distance_m: float,
+                       brake_torque_limit_nm: float, dt_s: float) -> tuple[float, float, float, float]:
+    """One step of the wheel and the vehicle on the reduced plant: ``(v, omega, tyre force on
+    the vehicle, brake torque)`` after ``dt_s``.
+
+    The pads' torque is Coulomb: ``brake_torque_limit_nm`` (``2 mu F_N r_eff``) against a
+    turning wheel; a stopped wheel sticks while the tyre's torque stays within it. The
+    tyre force is linearised about the present slip velocity and solved implicitly with
+    the wheel's and the vehicle's velocity updates (semi-implicit Euler).
+    """
+    m, j, r = car.vehicle_mass_kg, car.wheel_inertia_kg_m2, car.wheel_radius_m
+    v, w = vehicle_speed_m_s, wheel_speed_rad_s
+    g, c = tyre_linearisation(car, v, w, distance_m)
+    u = v - w * r
+
+    def turning(torque: float) -> tuple[float, float]:
+        # f = g - c u_next, u_next = u + dt f (1/m + r^2/j) + dt r torque / j: solved for f.
+        f = (g - c * (u + dt_s * r * torque / j)) / (1.0 + c * dt_s * (1.0 / m + r * r / j))
+        return f, w + dt_s * (-torque - r * f) / j
+
+    if w != 0.0:
+        torque = math.copysign(brake_torque_limit_nm, w)
+        f, w_next = turning(torque)
+        if w_next != 0.0 and math.copysign(1.0, w_next) == math.copysign(1.0, w):
+            return v + dt_s * f / m, w_next, f, torque
+    # A stopped wheel (or one the pads stop in this step): locked, f = g - c (v + dt f / m),
+    # held while the tyre's torque r |f| stays within the pads' limit.
+    f = (g - c * v) / (1.0 + c * dt_s / m)
+    if abs(r * f) <= brake_torque_limit_nm:
+        return v + dt_s * f / m, 0.0, f, -r * f
+    torque = math.copysign(brake_torque_limit_nm, -r * f)  # the tyre turns it; the pads oppose
+    f, w_next = turning(torque)
+    return v + dt_s * f / m, w_next, f, torque
+
+
+def kinetic_energy_j(car: QuarterCar, vehicle_speed_m_s, wheel_speed_rad_s):
+    """The vehicle's and the wheel's kinetic energy, J."""
+    return 0.5 * car.vehicle_mass_kg * vehicle_speed_m_s**2 + 0.5 * car.wheel_inertia_kg_m2 * wheel_speed_rad_s**2
+
+
+class VehicleLog:
+    """The quarter car's signals of a batch after each step, and the energy bookkeeping
+    (arrays of shape (B,); SI units): the plants update it, the loop records it."""
+
+    def __init__(self, car: QuarterCar, batch_size: int) -> None:
+        self.car = car
+        self.tyre_force_n = np.zeros(batch_size)
+        self.wheel_slip = np.zeros(batch_size)
+        #: Work of the pads' friction on the wheel and of the tyre's slip, J (both >= 0 when braking).
+        self.brake_work_j = np.zeros(batch_size)
+        self.tyre_slip_work_j = np.zeros(batch_size)
+
+    def after_step(self, b: int, vehicle_speed_m_s: float, wheel_speed_rad_s: float, tyre_force_n: float,
+                   brake_torque_nm: float, dt_s: float) -> None:
+        """Book one step of member ``b`` with the velocities at its end (the implicit step's)."""
+        r = self.car.wheel_radius_m
+        self.tyre_force_n[b] = tyre_force_n
+        self.wheel_slip[b] = wheel_slip(vehicle_speed_m_s, wheel_speed_rad_s * r, self.car.slip_speed_floor_m_s)
+        self.brake_work_j[b] += brake_torque_nm * wheel_speed_rad_s * dt_s
+        self.tyre_slip_work_j[b] += -tyre_force_n * (vehicle_speed_m_s - wheel_speed_rad_s * r) * dt_s
