@@ -23,7 +23,7 @@ from ewb_mj.model.params import BrakeParameters
 
 __all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "DEPRECATED_SCENARIO_NAMES", "PLANT_KINDS",
            "FAULT_SCENARIO_NAMES",
-           "STANDSTILL_SCENARIO_NAMES", "SCENARIO_DESCRIPTIONS",
+           "STANDSTILL_SCENARIO_NAMES", "VEHICLE_SCENARIO_NAMES", "VehicleSetup", "SCENARIO_DESCRIPTIONS",
            "build_scenario", "FAULT_KINDS", "DIRECTIONS"]
 
 DIRECTIONS = ("forward", "backward")
@@ -140,6 +140,27 @@ class Fault:
 
 
 @dataclass(frozen=True)
+class VehicleSetup:
+    """A quarter car on the road (``disc_mode="vehicle"``; :mod:`ewb_mj.loop.vehicle_scenarios`).
+
+    Attributes
+    ----------
+    initial_speed_m_s : the vehicle's speed at the start, m/s (signed like the travel; the
+        wheel rolls).
+    surfaces : ``((surface, from_m), ...)`` along the travel (:data:`ewb_mj.model.tyre.SURFACES`).
+    abs_on : whether the ABS (:class:`ewb_mj.controllers.abs.SlipController`) shapes the demand.
+    """
+
+    initial_speed_m_s: float
+    surfaces: tuple[tuple[str, float], ...] = (("dry", 0.0),)
+    abs_on: bool = True
+
+    def to_dict(self) -> dict:
+        return {"initial_speed_m_s": self.initial_speed_m_s, "initial_speed_kmh": 3.6 * abs(self.initial_speed_m_s),
+                "surfaces": [list(x) for x in self.surfaces], "abs": self.abs_on}
+
+
+@dataclass(frozen=True)
 class Scenario:
     """One closed-loop experiment (SI units).
 
@@ -187,6 +208,8 @@ class Scenario:
     load_torque_nm: Profile = field(default_factory=lambda: Profile.constant(0.0))
     #: Whether the scenario needs friction at standstill (stick), which only the multibody plant has.
     needs_standstill_friction: bool = False
+    #: The quarter car of the vehicle scenarios (``disc_mode="vehicle"``), else None.
+    vehicle: VehicleSetup | None = None
 
     @property
     def batch_size(self) -> int:
@@ -219,6 +242,7 @@ class Scenario:
             "step_to_n": self.step_to_n,
             "hold_window_s": list(self.hold_window_s) if self.hold_window_s else None,
             "ramp_window_s": list(self.ramp_window_s) if self.ramp_window_s else None,
+            **({"vehicle": self.vehicle.to_dict()} if self.vehicle is not None else {}),
             **self.extra,
         }
 
@@ -231,8 +255,12 @@ FAULT_SCENARIO_NAMES = ("power-loss", "power-loss-failsafe", "stuck-force-sensor
 #: Scenarios at standstill: they need friction with stick (the multibody plant).
 STANDSTILL_SCENARIO_NAMES = ("park", "park-unpowered", "stop-and-hold")
 
+#: Scenarios of the quarter car on the road (:mod:`ewb_mj.loop.vehicle_scenarios`).
+VEHICLE_SCENARIO_NAMES = ("emergency-stop", "surface-change")
+
 SCENARIO_NAMES = ("step", "step-40kN", "steps-1-5-1kN", "ramp-15kN", "mu-sweep", "reversal", "fade", "stop",
-                  "stuck-force-sensor-rising-demand", *FAULT_SCENARIO_NAMES, *STANDSTILL_SCENARIO_NAMES)
+                  "stuck-force-sensor-rising-demand", *FAULT_SCENARIO_NAMES, *STANDSTILL_SCENARIO_NAMES,
+                  *VEHICLE_SCENARIO_NAMES)
 
 #: Earlier scenario names -> today's (each fault scenario is now named as its fault kind);
 #: still taken, the command line says so in one line.
@@ -260,6 +288,8 @@ SCENARIO_DESCRIPTIONS = {
     "park": "standstill: 20 kN on the stopped disc, a load torque from 0.6 s (--load-torque)",
     "park-unpowered": "park, and the motor voltage forced to 0 from 1 s",
     "stop-and-hold": "stop, then 1 s held at standstill (the standstill hold)",
+    "emergency-stop": "quarter car: full demand from --speed-kmh (100) to standstill on --surface, --abs on|off",
+    "surface-change": "quarter car: an ABS stop from 100 km/h on dry asphalt onto ice at 20 m (--surface)",
 }
 
 #: ``park``: the load torque comes on at this time, s (the apply has settled).
@@ -282,7 +312,8 @@ def _step(value_n: float, t_s: float = T_STEP_S) -> Profile:
 
 def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direction: str = "forward",
                    demand_n: float | None = None, duration_s: float | None = None,
-                   fail_safe: bool = False, load_torque_nm: float | None = None) -> Scenario:
+                   fail_safe: bool = False, load_torque_nm: float | None = None, speed_kmh: float | None = None,
+                   surface: str | None = None, abs_on: bool | None = None) -> Scenario:
     """Build a named scenario.
 
     Parameters
@@ -309,6 +340,9 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
     (the bridge shorting the windings, a ``power-loss`` fault) from ``T_POWER_CUT_S``.
     ``stop-and-hold``: ``stop``, then ``HOLD_AFTER_STOP_S`` of holding at standstill.
 
+    Vehicle scenarios (:data:`VEHICLE_SCENARIO_NAMES`): see
+    :func:`ewb_mj.loop.vehicle_scenarios.vehicle_scenario` (``speed_kmh``, ``surface``, ``abs_on``).
+
     Fault scenarios (:data:`FAULT_SCENARIO_NAMES`): a step to the demand at
     ``T_STEP_S`` (20 kN for ``power-loss``, 10 kN otherwise), held; at
     ``T_FAULT_S`` the fault strikes (``current-limit``: the controller's current
@@ -325,6 +359,14 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
         raise ValueError(f"demand: must be in [0, {params.force_sensor_range_n:g}] N, got {demand_n}")
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration: must be > 0 s, got {duration_s}")
+    if name in VEHICLE_SCENARIO_NAMES:
+        from ewb_mj.loop.vehicle_scenarios import vehicle_scenario
+
+        return vehicle_scenario(name, params, mu=mu, direction=direction, demand_n=demand_n, duration_s=duration_s,
+                                speed_kmh=speed_kmh, surface=surface, abs_on=abs_on)
+    if speed_kmh is not None or surface is not None or abs_on is not None:
+        raise ValueError(f"speed, surface and abs: only for the vehicle scenarios ({', '.join(VEHICLE_SCENARIO_NAMES)})"
+                         f", not {name!r}")
     sign = 1.0 if direction == "forward" else -1.0
     bench = Profile.constant(sign * params.bench_disc_speed_rad_s)
     const_mu = Profile.constant(mu)

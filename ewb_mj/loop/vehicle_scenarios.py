@@ -1,0 +1,68 @@
+"""The quarter car's scenarios: an emergency stop, and a stop across a change of surface.
+
+``emergency-stop``: the car at ``speed_kmh`` (default 100 km/h), the wheel rolling; at
+``T_STEP_S`` the driver's demand steps to the full 40 kN (or ``demand_n``) and stays
+until the end: the ABS (``abs_on``, default on) shapes it, or the wheel locks. The run
+lasts until the car has stood for ``REST_S`` at the slowest deceleration the surfaces
+allow (their locked wheel's mu, with a margin). ``surface-change``: the same, with the
+ABS on, from dry asphalt onto ice at 20 m (``surface`` gives another sequence).
+
+The pads' friction is ``mu`` (default 0.4); ``direction`` backward is a car rolling
+backwards (the disc turns backwards).
+"""
+
+from __future__ import annotations
+
+import math
+
+from ewb_mj.loop.scenarios import T_STEP_S, Profile, Scenario, VehicleSetup
+from ewb_mj.model.params import BrakeParameters
+from ewb_mj.model.tyre import SURFACES, locked_mu, parse_surfaces
+
+__all__ = ["vehicle_scenario", "stop_duration_s", "FULL_DEMAND_N", "DEFAULT_SPEED_KMH", "REST_S"]
+
+#: The driver's full demand, N (the paper's largest step).
+FULL_DEMAND_N = 40e3
+DEFAULT_SPEED_KMH = 100.0
+#: Time at rest the run covers after the stop, s.
+REST_S = 0.5
+#: The speeds a scenario takes, km/h.
+SPEED_RANGE_KMH = (1.0, 250.0)
+
+
+def stop_duration_s(params: BrakeParameters, speed_m_s: float, surfaces: tuple[tuple[str, float], ...]) -> float:
+    """A run long enough to stop and rest: the stop at the slowest surface's locked wheel,
+    with 30 % margin, from ``T_STEP_S``, and ``REST_S`` at rest."""
+    slowest = min(locked_mu(SURFACES[name]) for name, _ in surfaces)
+    return T_STEP_S + 1.3 * abs(speed_m_s) / (slowest * params.gravity_m_s2) + REST_S
+
+
+def vehicle_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direction: str = "forward",
+                     demand_n: float | None = None, duration_s: float | None = None, speed_kmh: float | None = None,
+                     surface: str | None = None, abs_on: bool | None = None) -> Scenario:
+    """Build ``emergency-stop`` or ``surface-change``; ValueError naming a bad option."""
+    speed_kmh = DEFAULT_SPEED_KMH if speed_kmh is None else float(speed_kmh)
+    if not (math.isfinite(speed_kmh) and SPEED_RANGE_KMH[0] <= speed_kmh <= SPEED_RANGE_KMH[1]):
+        raise ValueError(f"--speed-kmh: must be in [{SPEED_RANGE_KMH[0]:g}, {SPEED_RANGE_KMH[1]:g}] km/h, "
+                         f"got {speed_kmh:g}")
+    if name == "surface-change":
+        surfaces = parse_surfaces(surface or "dry,ice@20")
+        if abs_on is False:
+            raise ValueError("--abs: surface-change is an ABS stop (use emergency-stop --abs off --surface ...)")
+        abs_on = True
+    else:
+        surfaces = parse_surfaces(surface or "dry")
+        abs_on = True if abs_on is None else bool(abs_on)
+    sign = 1.0 if direction == "forward" else -1.0
+    v0 = sign * speed_kmh / 3.6
+    force = FULL_DEMAND_N if demand_n is None else float(demand_n)
+    duration = duration_s or stop_duration_s(params, v0, surfaces)
+    road = ", ".join(f"{n} from {start:g} m" if start else n for n, start in surfaces)
+    return Scenario(
+        name=name,
+        description=f"{'ABS' if abs_on else 'locked-wheel'} stop of the quarter car from {speed_kmh:g} km/h on "
+                    f"{road}, {force / 1e3:g} kN demand, pad mu = {mu:g}",
+        duration_s=duration, demand_n=Profile((0.0, T_STEP_S, T_STEP_S), (0.0, 0.0, force)),
+        mu=Profile.constant(mu), disc_speed_rad_s=Profile.constant(v0 / params.wheel_radius_m),
+        disc_mode="vehicle", trajectory_mode="abs", direction=direction,
+        vehicle=VehicleSetup(initial_speed_m_s=v0, surfaces=surfaces, abs_on=abs_on))
