@@ -31,6 +31,7 @@ COMMAND_MODULES = (
     "ewb_mj.cli.build",
     "ewb_mj.cli.validate",
     "ewb_mj.cli.design",
+    "ewb_mj.cli.export",
     "ewb_mj.cli.scenario_table",
     "ewb_mj.cli.view",
     "ewb_mj.cli.record_demo",
