@@ -32,6 +32,7 @@ COMMAND_MODULES = (
     "ewb_mj.cli.validate",
     "ewb_mj.cli.design",
     "ewb_mj.cli.export",
+    "ewb_mj.cli.fmu",
     "ewb_mj.cli.scenario_table",
     "ewb_mj.cli.view",
     "ewb_mj.cli.record_demo",

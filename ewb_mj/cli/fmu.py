@@ -1,0 +1,70 @@
+"""``ewb-mj fmu``: an FMI 2.0 co-simulation FMU of the caliper on the roller bench.
+
+Inputs: the motor terminal voltage, and (held at their start values unless connected)
+the friction coefficient and the bench's disc speed. Outputs: the clamp force, motor
+angle and motor current, true and as measured, the wheel direction, and a few true states
+(:mod:`ewb_mj.studies.fmu`). The plant steps at 0.1 ms, as ``ewb-mj simulate``'s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from ewb_mj.cli.common import UsageError, add_params_options, finite_float, output_path, params_from_args, write_atomic
+from ewb_mj.studies.fmu import FMU_PLANTS
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fmu", help="FMI 2.0 co-simulation FMU of the caliper (voltage in; force, angle, current out)")
+    p.add_argument("--plant", default="reduced", help="reduced (default) | multibody")
+    p.add_argument("--out", type=output_path, required=True, metavar="FILE.fmu", help="the FMU to write")
+    p.add_argument("--mu", type=finite_float, default=0.4, help="start value of the mu input, 0 to 1.5 (default 0.4)")
+    p.add_argument("--direction", default="forward",
+                   help="forward | backward: the sign of the disc speed's start value (default forward)")
+    p.add_argument("--force", type=finite_float, default=10e3,
+                   help="reduced plant: clamp force of the linearisation (backward, nonlinear caliper), N "
+                        "(default 10000, as simulate's step scenario)")
+    p.add_argument("--seed", type=int, default=0, help="sensor noise seed (the FMU's parameter seed; default 0)")
+    add_params_options(p)
+    p.set_defaults(func=run, uses_mujoco=False)
+
+
+def check_arguments(args: argparse.Namespace, force_range_n: float) -> None:
+    """Validate the options; :class:`UsageError` naming the first problem."""
+    if args.plant not in FMU_PLANTS:
+        raise UsageError(f"--plant: must be one of {', '.join(FMU_PLANTS)}, got {args.plant!r}")
+    if not 0.0 <= args.mu <= 1.5:
+        raise UsageError(f"--mu: must be in [0, 1.5], got {args.mu:g}")
+    if args.direction not in ("forward", "backward"):
+        raise UsageError(f"--direction: must be forward or backward, got {args.direction!r}")
+    if not 0.0 < args.force <= force_range_n:
+        raise UsageError(f"--force: must be in (0, {force_range_n:g}] N (the caliper's range), got {args.force:g}")
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    if args.out.suffix != ".fmu":
+        raise UsageError(f"--out: the FMU's name must end in .fmu, got {args.out}")
+    if args.out.is_dir():
+        raise UsageError(f"--out: {args.out} is a directory")
+    parent = args.out.parent if str(args.out.parent) else Path(".")
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise UsageError(f"--out: {parent} is not a writable directory")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ewb_mj.studies.fmu import FmuBuildError, build_fmu, fmu_config
+
+    params = params_from_args(args)
+    check_arguments(args, params.force_sensor_range_n)
+    config = fmu_config(params, args.plant, args.mu, args.direction, args.force, args.seed)
+    try:
+        data = build_fmu(config)
+    except FmuBuildError as exc:
+        raise UsageError(str(exc)) from None
+    write_atomic(args.out, data)
+    print(f"{args.out}: FMI 2.0 co-simulation FMU, {args.plant} plant, mu = {args.mu:g}, {args.direction} "
+          f"(disc {config['disc_speed_rad_s']:g} rad/s); inputs motor_voltage_v, mu, disc_speed_rad_s; outputs "
+          "clamp_force_n, motor_angle_rad, motor_current_a (true and *_measured), wheel_direction; needs Python "
+          f"{config['python']} with ewb-mj on the importing machine")
+    return 0
