@@ -16,7 +16,11 @@ The law is a slip regulator with a target slip ``lambda*`` near the tyre law's p
     F_cmd = min(F_driver, F_I - K_p (lambda - lambda*)),   dF_I/dt = -K_i (lambda - lambda*)
 
 with ``F_I`` kept in ``[0, F_driver]`` (anti-windup) and both gains scaled with
-``v_est / 27.8 m/s`` (the slip's dynamics speed up as the car slows). Below
+``v_est / 27.8 m/s`` (the slip's dynamics speed up as the car slows). The first apply
+ramps ``F_I`` at ``build_rate_n_per_s`` until the slip first reaches its target: the
+brake's own force loop lags by some 20 ms, and a faster build would overshoot into a
+locked wheel. The gains keep the slip loop well damped against that lag
+(``K_p k tau`` about 0.5, with ``k = 2 mu r_eff R / (v J)`` the slip's response to force). Below
 ``off_speed_m_s`` the ABS hands the driver's demand through (the car is all but stopped).
 Everything is vectorised over a batch.
 """
@@ -35,8 +39,9 @@ class AbsOptions:
     """The slip regulator's settings (SI units)."""
 
     target_slip: float = 0.12
-    proportional_n: float = 6e4  # N per unit of slip, at the reference speed
-    integral_n_per_s: float = 1.2e6  # N/s per unit of slip, at the reference speed
+    proportional_n: float = 2.5e4  # N per unit of slip, at the reference speed
+    integral_n_per_s: float = 2.5e5  # N/s per unit of slip, at the reference speed
+    build_rate_n_per_s: float = 3e5  # the first apply's ramp, until the slip first reaches its target
     reference_speed_m_s: float = 27.8
     off_speed_m_s: float = 1.0
     slip_speed_floor_m_s: float = 0.5
@@ -62,6 +67,7 @@ class SlipController:
         """Clear the states of ``batch_size`` cars (the speed estimate starts at the first wheel reading)."""
         self.speed_estimate_m_s = np.full(batch_size, np.nan)
         self.integral_n = np.zeros(batch_size)
+        self.building = np.ones(batch_size, dtype=bool)
         self.slip_estimate = np.zeros(batch_size)
         self.cycles = np.zeros(batch_size, dtype=int)
         self._above = np.zeros(batch_size, dtype=bool)
@@ -88,8 +94,11 @@ class SlipController:
         driver = np.asarray(driver_demand_n, dtype=float)
         scale = np.clip(est / o.reference_speed_m_s, 0.05, 2.0)
         error = slip - o.target_slip
-        self.integral_n = np.clip(self.integral_n - o.integral_n_per_s * scale * error * dt, 0.0, driver)
-        regulated = np.clip(self.integral_n - o.proportional_n * scale * error, 0.0, driver)
+        self.building &= error < 0.0
+        step = np.where(self.building, o.build_rate_n_per_s, -o.integral_n_per_s * scale * error) * dt
+        self.integral_n = np.clip(self.integral_n + step, 0.0, driver)
+        regulated = np.clip(self.integral_n - np.where(self.building, 0.0, o.proportional_n * scale * error), 0.0,
+                            driver)
         above = slip > o.cycle_slip
         self.cycles += (above & ~self._above).astype(int)
         self._above = above

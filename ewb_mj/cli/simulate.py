@@ -105,6 +105,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--load-torque", type=finite_float, default=None, metavar="N_M",
                    help="park, park-unpowered: load torque on the stopped disc from 0.6 s, N m (default 1000; "
                         "its sign follows --direction)")
+    p.add_argument("--speed-kmh", type=finite_float, default=None,
+                   help="emergency-stop, surface-change: the car's initial speed, km/h (default 100)")
+    p.add_argument("--surface", default=None, metavar="NAME[,NAME@M...]",
+                   help="emergency-stop, surface-change: the road, e.g. dry or dry,ice@20 (surfaces: dry, wet, snow, "
+                        "ice, cobblestone-dry, cobblestone-wet)")
+    p.add_argument("--abs", default=None, choices=("on", "off"), help="emergency-stop: the ABS (default on)")
     p.add_argument("--fail-safe", action="store_true",
                    help="power-loss: model the fail-safe release (same as --scenario power-loss-failsafe)")
     add_params_options(p)
@@ -241,6 +247,7 @@ def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, s
             diverged: SimulationDiverged | None, series_format: str = "csv") -> SimulationOutput:
     from ewb_mj.loop.faults import assess_faults
     from ewb_mj.loop.runner import COLUMNS, batch_member
+    from ewb_mj.loop.vehicle import VEHICLE_COLUMNS
     from ewb_mj.studies.metrics import summarize, timeseries_csv, timeseries_parquet
 
     out = SimulationOutput()
@@ -260,10 +267,14 @@ def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, s
             name = f"timeseries{suffix}"
         summary["timeseries"] = name
         summary.pop("scenario", None)
+        if scenario.vehicle is not None and len(member["t_s"]):
+            from ewb_mj.studies.stopping import stopping_metrics
+
+            summary.update(stopping_metrics(member, scenario, params))
         fault = assess_faults(member, scenario, params) if len(member["t_s"]) else None
         if fault is not None:
             summary["fault"] = fault
-        out.files[name] = write_series(member, COLUMNS)
+        out.files[name] = write_series(member, COLUMNS + (VEHICLE_COLUMNS if scenario.vehicle is not None else ()))
         runs.append(summary)
     out.summary = {
         "controller": controller_name,
@@ -288,7 +299,9 @@ def _prepare(args: argparse.Namespace):
     try:
         scenario = build_scenario(args.scenario, params, mu=args.mu, direction=args.direction,
                                   demand_n=args.demand, duration_s=args.duration, fail_safe=args.fail_safe,
-                                  load_torque_nm=getattr(args, "load_torque", None))
+                                  load_torque_nm=getattr(args, "load_torque", None),
+                                  speed_kmh=getattr(args, "speed_kmh", None), surface=getattr(args, "surface", None),
+                                  abs_on=None if getattr(args, "abs", None) is None else args.abs == "on")
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.demand_columns is not None and args.demand_file is None:

@@ -31,6 +31,7 @@ from ewb_mj.controllers.hold import HoldOptions, StandstillHold
 from ewb_mj.loop.compiled import SampleRecorder, frame_steps, native_eligible, run_native
 from ewb_mj.loop.faults import FailSafeRelease, FaultInjector
 from ewb_mj.loop.scenarios import PLANT_KINDS, Scenario
+from ewb_mj.loop.vehicle import VehicleLoop
 from ewb_mj.model.params import BrakeParameters
 from ewb_mj.plants.divergence import CHECK_INTERVAL_S
 from ewb_mj.plants.interface import BrakePlant
@@ -51,11 +52,16 @@ def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int
     linearised (backward rod, nonlinear caliper) at the scenario's largest demand.
     ``model_path``: an MJCF file for the multibody plant instead of the built model.
     """
+    car = None
+    if scenario.vehicle is not None:
+        from ewb_mj.plants.vehicle import quarter_car
+
+        car = quarter_car(params, scenario.vehicle.surfaces)
     if kind == "mujoco":
         from ewb_mj.plants.multibody import MujocoPlant
 
         return MujocoPlant(params, batch_size=scenario.batch_size, control_period_s=control_period_s,
-                           disc_mode=scenario.disc_mode, seed=seed, model_path=model_path)
+                           disc_mode=scenario.disc_mode, seed=seed, model_path=model_path, car=car)
     if model_path is not None:
         raise ValueError(f"model file {model_path}: needs the mujoco plant")
     if scenario.needs_standstill_friction:
@@ -66,7 +72,7 @@ def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int
 
         operating = max(max(scenario.demand_n.values), 1e3)
         return ReducedPlant(params, batch_size=scenario.batch_size, control_period_s=control_period_s,
-                            operating_clamp_force_n=operating, disc_mode=scenario.disc_mode, seed=seed)
+                            operating_clamp_force_n=operating, disc_mode=scenario.disc_mode, seed=seed, car=car)
     raise ValueError(f"unknown plant {kind!r}; known: {', '.join(PLANT_KINDS)}")
 
 
@@ -158,6 +164,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     controller.reset(b)
     controller.set_trajectory_mode(scenario.trajectory_mode)
     plant.set_disc_speed(scenario.disc_speed_rad_s(0.0))
+    road = VehicleLoop(plant, scenario, dt) if scenario.vehicle is not None else None
     injector = FaultInjector(scenario, plant.params, fail_safe)
     state: dict = {"faults": injector, "disc_target": scenario.disc_speed_rad_s(0.0),
                    "mu_resolution": float(mu_resolution), "load_torque_nm": 0.0}
@@ -180,7 +187,9 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     demand = np.zeros(b)
     failsafe = scenario.fail_safe
     supervisor = StandstillHold(b, dt, hold)
-    if native and native_eligible(plant, controller, scenario, on_sample=on_sample):
+    if road is not None:
+        road.add_columns(out, n_rows)
+    if native and road is None and native_eligible(plant, controller, scenario, on_sample=on_sample):
         try:
             run_native(plant, controller, scenario, out, measurement, n_steps=n_steps, record_every=record_every,
                        mu_resolution=float(mu_resolution), progress=progress, hold=supervisor,
@@ -199,7 +208,9 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
             state["last_measurement"] = measurement
             _apply_scenario(plant, scenario, t, state)
         value = scenario.demand_n(t)
-        if value != demand_value:
+        if road is not None:  # the ABS between the driver and the brake controller
+            demand = road.demand(np.full(b, value))
+        elif value != demand_value:
             demand = np.full(b, value)
             demand_value = value
         voltage = np.array(controller.update(t, demand, measurement), dtype=float)
@@ -208,6 +219,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
             voltage = injector.voltage(voltage, measurement)
         try:
             measurement = plant.step(voltage)
+            if road is not None:
+                road.after_step()
             if (k + 1) % check_every == 0 and not np.all(np.isfinite(plant.true_state)):
                 # Any plant (the reduced one has no checks of its own), e.g. a NaN voltage.
                 raise SimulationDiverged(
@@ -238,6 +251,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                 diagnosis_flag=controller.diagnosis_flag, disc_angle_rad=plant.disc_angle_rad,
                 load_torque_nm=plant.load_torque_nm, standstill_hold=supervisor.holding.astype(float))
             row = values._asdict()
+            if road is not None:
+                row.update(road.row())
             t_row = (k + 1) * dt
             out["t_s"][row_i] = t_row
             for name, value in row.items():

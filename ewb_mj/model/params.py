@@ -96,6 +96,9 @@ class BrakeParameters:
     tyre_slip_speed_floor_m_s: float = _f(
         0.1, "the wheel slip's smallest denominator: below it the tyre force is viscous in the slip velocity")
     gravity_m_s2: float = _f(9.81, "gravitational acceleration: the wheel load is vehicle_mass_kg times it")
+    accelerometer_bias_m_s2: float = _f(
+        0.05, "the ECU's longitudinal accelerometer reads this much above the true acceleration (assumed)",
+        nonneg=True)
     pad_friction_lag_s: float = _f(5e-4, "time constant of the pad normal force seen by the friction law")
     static_friction_ratio: float = _f(1.0, "mu_s / mu: static over kinetic pad friction (in [1, 2])")
     pad_stick_speed_m_s: float = _f(
