@@ -27,15 +27,15 @@ Everything is vectorised over a batch.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
+import numba
 import numpy as np
 
-__all__ = ["AbsOptions", "SlipController"]
+__all__ = ["AbsOptions", "AbsState", "SlipController", "abs_step"]
 
 
-@dataclass(frozen=True)
-class AbsOptions:
+class AbsOptions(NamedTuple):
     """The slip regulator's settings (SI units)."""
 
     target_slip: float = 0.12
@@ -48,8 +48,50 @@ class AbsOptions:
     cycle_slip: float = 0.2  # a slip excursion above this counts one ABS cycle
 
 
+class AbsState(NamedTuple):
+    """The ABS's state of a batch (arrays of shape (B,), updated in place by :func:`abs_step`)."""
+
+    speed_estimate_m_s: np.ndarray  # NaN until the first wheel reading
+    integral_n: np.ndarray
+    slip_estimate: np.ndarray
+    building: np.ndarray  # 1.0 until the slip first reaches its target
+    cycles: np.ndarray  # slip excursions above cycle_slip so far
+    above: np.ndarray  # 1.0 while above cycle_slip
+
+
+@numba.njit(cache=True)
+def abs_step(o, state, wheel_radius_m, dt_s, driver_demand_n, wheel_speed_rad_s, acceleration_m_s2,
+             demand_n):  # pragma: no cover - compiled
+    """One base period of the ABS for a batch (``o``: :class:`AbsOptions`, ``state``:
+    :class:`AbsState`): writes the brake controller's demand, N, into ``demand_n``."""
+    for b in range(demand_n.shape[0]):
+        wheel = abs(wheel_speed_rad_s[b]) * wheel_radius_m
+        travel = 1.0 if wheel_speed_rad_s[b] >= 0.0 else -1.0
+        est = state.speed_estimate_m_s[b]
+        est = wheel if np.isnan(est) else est + travel * acceleration_m_s2[b] * dt_s
+        est = max(est, wheel)
+        state.speed_estimate_m_s[b] = est
+        slip = (est - wheel) / max(est, o.slip_speed_floor_m_s)
+        state.slip_estimate[b] = slip
+        driver = driver_demand_n[b]
+        scale = min(max(est / o.reference_speed_m_s, 0.05), 2.0)
+        error = slip - o.target_slip
+        if state.building[b] != 0.0 and error >= 0.0:
+            state.building[b] = 0.0
+        building = state.building[b] != 0.0
+        step = o.build_rate_n_per_s if building else -o.integral_n_per_s * scale * error
+        state.integral_n[b] = min(max(state.integral_n[b] + step * dt_s, 0.0), driver)
+        proportional = 0.0 if building else o.proportional_n * scale * error
+        regulated = min(max(state.integral_n[b] - proportional, 0.0), driver)
+        above = slip > o.cycle_slip
+        if above and state.above[b] == 0.0:
+            state.cycles[b] += 1.0
+        state.above[b] = 1.0 if above else 0.0
+        demand_n[b] = regulated if est > o.off_speed_m_s else driver
+
+
 class SlipController:
-    """The ABS of a batch of quarter cars.
+    """The ABS of a batch of quarter cars (:func:`abs_step`, the one copy of the law).
 
     Parameters
     ----------
@@ -65,12 +107,16 @@ class SlipController:
 
     def reset(self, batch_size: int) -> None:
         """Clear the states of ``batch_size`` cars (the speed estimate starts at the first wheel reading)."""
-        self.speed_estimate_m_s = np.full(batch_size, np.nan)
-        self.integral_n = np.zeros(batch_size)
-        self.building = np.ones(batch_size, dtype=bool)
-        self.slip_estimate = np.zeros(batch_size)
-        self.cycles = np.zeros(batch_size, dtype=int)
-        self._above = np.zeros(batch_size, dtype=bool)
+        self.state = AbsState(np.full(batch_size, np.nan), np.zeros(batch_size), np.zeros(batch_size),
+                              np.ones(batch_size), np.zeros(batch_size), np.zeros(batch_size))
+
+    @property
+    def speed_estimate_m_s(self) -> np.ndarray:
+        return self.state.speed_estimate_m_s
+
+    @property
+    def slip_estimate(self) -> np.ndarray:
+        return self.state.slip_estimate
 
     def update(self, driver_demand_n: np.ndarray, wheel_speed_rad_s: np.ndarray,
                acceleration_m_s2: np.ndarray) -> np.ndarray:
@@ -82,24 +128,12 @@ class SlipController:
         wheel_speed_rad_s : the wheel-speed sensor's reading, rad/s.
         acceleration_m_s2 : the accelerometer's longitudinal reading, m/s^2 (signed like the travel).
         """
-        o, dt = self.options, self.base_period_s
-        wheel = np.abs(np.asarray(wheel_speed_rad_s, dtype=float)) * self.wheel_radius_m
-        travel = np.sign(np.asarray(wheel_speed_rad_s, dtype=float))
-        est = self.speed_estimate_m_s
-        est = np.where(np.isnan(est), wheel, est + np.where(travel != 0, travel, 1.0) * acceleration_m_s2 * dt)
-        est = np.maximum(est, wheel)
-        self.speed_estimate_m_s = est
-        slip = (est - wheel) / np.maximum(est, o.slip_speed_floor_m_s)
-        self.slip_estimate = slip
-        driver = np.asarray(driver_demand_n, dtype=float)
-        scale = np.clip(est / o.reference_speed_m_s, 0.05, 2.0)
-        error = slip - o.target_slip
-        self.building &= error < 0.0
-        step = np.where(self.building, o.build_rate_n_per_s, -o.integral_n_per_s * scale * error) * dt
-        self.integral_n = np.clip(self.integral_n + step, 0.0, driver)
-        regulated = np.clip(self.integral_n - np.where(self.building, 0.0, o.proportional_n * scale * error), 0.0,
-                            driver)
-        above = slip > o.cycle_slip
-        self.cycles += (above & ~self._above).astype(int)
-        self._above = above
-        return np.where(est > o.off_speed_m_s, regulated, driver)
+        b = self.state.integral_n.shape[0]
+
+        def signal(x) -> np.ndarray:
+            return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), (b,)))
+
+        demand = np.empty(b)
+        abs_step(self.options, self.state, self.wheel_radius_m, self.base_period_s, signal(driver_demand_n),
+                 signal(wheel_speed_rad_s), signal(acceleration_m_s2), demand)
+        return demand

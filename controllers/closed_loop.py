@@ -44,7 +44,7 @@ from ewb_mj.plants.sensors import SensorConfig, sensor_readings
 
 __all__ = ["RecordedRow", "COLUMNS", "write_row", "LoopIndex", "CaliperLaw", "PowerConfig", "ClosedLoopRun",
            "MultibodyRun", "ReducedRun", "FaultSchedule", "PlantSignals", "NativeParts", "measurement_arrays",
-           "run_steps", "DIVERGED"]
+           "run_steps", "DIVERGED", "prepare_plant", "advance_plant", "plant_signals", "shape_demand", "record_plant"]
 
 
 class RecordedRow(NamedTuple):
@@ -265,8 +265,37 @@ def plant_signals(plant, k, mu):  # pragma: no cover - compiled only
     raise NotImplementedError
 
 
+def shape_demand(plant, k, demand):  # pragma: no cover - compiled only
+    """Before step ``k``'s controller sample: the demand the controller gets (a quarter car's
+    ABS shapes the driver's demand; other plants leave it)."""
+    raise NotImplementedError
+
+
+def record_plant(plant, row):  # pragma: no cover - compiled only
+    """After recording row ``row``: the plant's own recorded columns (the quarter car's)."""
+    raise NotImplementedError
+
+
 def _is(numba_type, cls) -> bool:
     return getattr(numba_type, "instance_class", None) is cls
+
+
+@overload(shape_demand, inline="always")
+def _shape_demand(plant, k, demand):
+    if _is(plant, MultibodyRun) or _is(plant, ReducedRun):
+        def impl(plant, k, demand):  # pragma: no cover
+            pass
+        return impl
+    return None
+
+
+@overload(record_plant, inline="always")
+def _record_plant(plant, row):
+    if _is(plant, MultibodyRun) or _is(plant, ReducedRun):
+        def impl(plant, row):  # pragma: no cover
+            pass
+        return impl
+    return None
 
 
 @overload(prepare_plant, inline="always")
@@ -382,6 +411,7 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
         demand[0] = run.demand_n[k]
         mu = run.mu_steps[k]
         prepare_plant(plant, k, run.load_steps[k])
+        shape_demand(plant, k, demand)
         # A fault that starts now freezes the reading the controller is about to see.
         if faults.force_stuck_steps[k] and (k == 0 or not faults.force_stuck_steps[k - 1]):
             faults.latch[0] = force_r[0]
@@ -424,5 +454,11 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
                 wedge_position_m=s.wedge_position_m, brake_torque_nm=s.brake_torque_nm, mu=mu,
                 disc_speed_rad_s=s.disc_speed_rad_s, wheel_direction=direction_r[0], diagnosis_flag=flag,
                 disc_angle_rad=s.disc_angle_rad, load_torque_nm=run.load_steps[k], standstill_hold=holding))
+            record_plant(plant, row)
             row += 1
     return n, row, 0, u
+
+
+# The quarter car's plants register their steps for the functions above (imported last:
+# it builds on this module's names).
+from ewb_mj.controllers import vehicle_steps as _vehicle_steps  # noqa: E402, F401

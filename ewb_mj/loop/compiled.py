@@ -133,9 +133,30 @@ def _reduced_run(plant, scenario, times: np.ndarray, mu_steps: np.ndarray) -> Re
         check_every=max(1, int(round(CHECK_INTERVAL_S / plant.control_period_s))))
 
 
+def _vehicle_run(plant, road, base, n_rows: int):
+    """The quarter car's part around a plant's (``road``: the run's
+    :class:`ewb_mj.loop.vehicle.VehicleLoop`; its ABS state and the plant's log are shared)."""
+    from ewb_mj.controllers.abs import AbsOptions, AbsState
+    from ewb_mj.controllers.vehicle_steps import VehicleMultibodyRun, VehicleReducedRun, VehicleRun
+    from ewb_mj.loop.vehicle import VEHICLE_COLUMNS
+
+    on = road.abs is not None
+    state = road.abs.state if on else AbsState(*(np.zeros(1) for _ in AbsState._fields))
+    vehicle = VehicleRun(
+        car=plant.car, log=plant.vehicle.values[0], abs_on=on, abs_options=road.abs.options if on else AbsOptions(),
+        abs_state=state, abs_io=np.zeros(4), wheel_threshold_rad_s=float(road.threshold_rad_s),
+        accelerometer_bias_m_s2=float(road.bias_m_s2),
+        motion=np.array([road.speed_m_s[0], road.acceleration_m_s2[0], 0.0]),
+        record=np.zeros((n_rows, len(VEHICLE_COLUMNS))), dt_s=float(plant.control_period_s))
+    if isinstance(base, MultibodyRun):
+        return VehicleMultibodyRun(base, vehicle, int(plant._tyre_act), int(plant._vehicle_dof), int(plant._vehicle_q),
+                                   plant.models[0].actuator_biasprm, np.zeros(2))
+    return VehicleReducedRun(base, vehicle, plant._vehicle[0], plant._wheel_brake_torque_nm[0:1])
+
+
 def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurement, *, n_steps: int,
                record_every: int, mu_resolution: float, progress: Callable[[int, int], None] | None,
-               hold=None, fail_safe=None, recorder: SampleRecorder | None = None) -> int:
+               hold=None, fail_safe=None, recorder: SampleRecorder | None = None, road=None) -> int:
     """Run the closed loop compiled, filling ``out`` (the runner's arrays); return the rows recorded.
 
     ``plant`` and ``controller`` are reset, the scenario applied at t = 0, and
@@ -172,10 +193,11 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     if mu_resolution > 0:  # as the Python loop sets it
         mu_steps = np.round(mu_steps / mu_resolution) * mu_resolution
     load_steps = scenario.load_torque_nm.sample(times)
-    plant_run = _multibody_run(plant, scenario, times) if multibody else _reduced_run(plant, scenario, times, mu_steps)
+    base_run = _multibody_run(plant, scenario, times) if multibody else _reduced_run(plant, scenario, times, mu_steps)
+    plant_run = base_run if road is None else _vehicle_run(plant, road, base_run, n_rows)
     # The multibody plant's full divergence check runs in Python; the reduced plant's check is
     # compiled, so its blocks are long (Python takes over for the progress report only).
-    check_every = plant._check_every if multibody else 50 * plant_run.check_every
+    check_every = plant._check_every if multibody else 50 * base_run.check_every
     stops = frame_steps(n_steps, dt, record_every, recorder.frame_period_s) if recorder else np.zeros(0, np.int64)
     demand = scenario.demand_n.sample(times)
     power_config = PowerConfig(float(p.supply_voltage_v), float(p.quiescent_current_a))
@@ -188,7 +210,8 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
         frame_at = int(stops[i_stop]) if i_stop < stops.shape[0] and stops[i_stop] < end else None
         count = (frame_at + 1 if frame_at is not None else end) - k
         if multibody:
-            plant_run = plant_run._replace(warnings_seen=plant._warnings_seen[0])
+            base_run = base_run._replace(warnings_seen=plant._warnings_seen[0])
+            plant_run = base_run if road is None else plant_run._replace(base=base_run)
         run = ClosedLoopRun(
             control_period_s=dt, trajectory_n=parts.trajectory_n, diagnosis_flag=parts.diagnosis_flag,
             demand_n=demand, mu_steps=mu_steps, load_steps=load_steps, faults=faults,
@@ -207,8 +230,8 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
             plant._steps += done
             plant.time_s = plant._steps * dt
         else:
-            plant._x[0] = plant_run.x
-            plant._disc[0], plant._disc_angle[0] = plant_run.disc
+            plant._x[0] = base_run.x
+            plant._disc[0], plant._disc_angle[0] = base_run.disc
             plant.time_s = (k + done) * dt
         if recorder is not None and row > row0:
             _hand_rows(recorder, record, row0, row, dt, record_every)
@@ -222,14 +245,14 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
                     "unstable loop", time_s=t, what="non-finite state", setting="check the parameter set")
         except SimulationDiverged as exc:
             exc.partial_rows = min(row, last // record_every) if multibody else row
-            _copy_record(out, record, exc.partial_rows, dt, record_every)
+            _copy_record(out, record, exc.partial_rows, dt, record_every, plant_run)
             raise
         if recorder is not None and frame_at is not None and frame_at == last:
             recorder.frame((last + 1) * dt, plant)
         k += done
         if progress is not None and (k // 500 > (k - done) // 500 or k == n_steps):
             progress(k, n_steps)
-    _copy_record(out, record, row, dt, record_every)
+    _copy_record(out, record, row, dt, record_every, plant_run)
     return row
 
 
@@ -240,7 +263,13 @@ def _hand_rows(recorder: SampleRecorder, record: np.ndarray, row0: int, row: int
 
 
 def _copy_record(out: dict[str, np.ndarray], record: np.ndarray, rows: int, dt: float,
-                 record_every: int) -> None:
+                 record_every: int, plant_run=None) -> None:
     for j, name in enumerate(RecordedRow._fields):
         out[name][:rows, 0] = record[:rows, j] if name != "diagnosis_flag" else record[:rows, j] != 0.0
     out["t_s"][:rows] = (np.arange(rows) + 1) * record_every * dt
+    vehicle = getattr(plant_run, "vehicle", None)
+    if vehicle is not None:
+        from ewb_mj.loop.vehicle import VEHICLE_COLUMNS
+
+        for j, name in enumerate(VEHICLE_COLUMNS):
+            out[name][:rows, 0] = vehicle.record[:rows, j]

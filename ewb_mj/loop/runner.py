@@ -189,11 +189,11 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     supervisor = StandstillHold(b, dt, hold)
     if road is not None:
         road.add_columns(out, n_rows)
-    if native and road is None and native_eligible(plant, controller, scenario, on_sample=on_sample):
+    if native and native_eligible(plant, controller, scenario, on_sample=on_sample):
         try:
             run_native(plant, controller, scenario, out, measurement, n_steps=n_steps, record_every=record_every,
                        mu_resolution=float(mu_resolution), progress=progress, hold=supervisor,
-                       fail_safe=fail_safe, recorder=recorder)
+                       fail_safe=fail_safe, recorder=recorder, road=road)
         except SimulationDiverged as exc:
             exc.partial_series = _truncate(out, exc.partial_rows, controller)
             raise

@@ -46,7 +46,8 @@ class VehicleLoop:
         self.bias_m_s2 = p.accelerometer_bias_m_s2
         self.driver_n = np.zeros(b)
         self.acceleration_m_s2 = np.zeros(b)
-        self._speed = plant.vehicle_speed_m_s
+        #: The vehicle's speed at the last step, m/s (the accelerometer's source).
+        self.speed_m_s = plant.vehicle_speed_m_s
 
     def demand(self, driver_demand_n: np.ndarray) -> np.ndarray:
         """The brake controller's clamp-force demand, N: the ABS's, or the driver's."""
@@ -59,8 +60,8 @@ class VehicleLoop:
 
     def after_step(self) -> None:
         speed = self.plant.vehicle_speed_m_s
-        self.acceleration_m_s2 = (speed - self._speed) / self.dt_s
-        self._speed = speed
+        self.acceleration_m_s2 = (speed - self.speed_m_s) / self.dt_s
+        self.speed_m_s = speed
 
     def add_columns(self, out: dict[str, np.ndarray], n_rows: int) -> None:
         """Room for the vehicle's columns in a run's series."""

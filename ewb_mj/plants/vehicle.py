@@ -23,13 +23,21 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
+from ewb_mj.model import tyre
 from ewb_mj.model.params import BrakeParameters
-from ewb_mj.model.tyre import SURFACES, burckhardt_mu, burckhardt_slope, wheel_slip
+from ewb_mj.model.tyre import SURFACES
+
+#: The tyre law of :mod:`ewb_mj.model.tyre`, compiled (the kernels below and the plants call these).
+burckhardt_mu = numba.njit(cache=True, inline="always")(tyre.burckhardt_mu)
+burckhardt_slope = numba.njit(cache=True, inline="always")(tyre.burckhardt_slope)
+wheel_slip = numba.njit(cache=True, inline="always")(tyre.wheel_slip)
 
 __all__ = ["QuarterCar", "quarter_car", "surface_index", "tyre_force_n", "tyre_linearisation", "reduced_wheel_step",
-           "kinetic_energy_j", "VehicleLog"]
+           "kinetic_energy_j", "VehicleLog", "LOG_FIELDS", "book_step", "burckhardt_mu", "burckhardt_slope",
+           "wheel_slip"]
 
 
 class QuarterCar(NamedTuple):
@@ -61,7 +69,8 @@ def quarter_car(p: BrakeParameters, surfaces: tuple[tuple[str, float], ...] = ((
     )
 
 
-def surface_index(car: QuarterCar, distance_m: float) -> int:
+@numba.njit(cache=True)
+def surface_index(car: QuarterCar, distance_m: float) -> int:  # pragma: no cover - compiled
     """The surface under the tyre after ``distance_m`` of travel (``|distance|``)."""
     i = 0
     for j in range(car.surface_from_m.shape[0]):
@@ -70,20 +79,24 @@ def surface_index(car: QuarterCar, distance_m: float) -> int:
     return i
 
 
+@numba.njit(cache=True)
 def tyre_force_n(car: QuarterCar, vehicle_speed_m_s: float, wheel_speed_rad_s: float,
-                 distance_m: float) -> tuple[float, float]:
+                 distance_m: float) -> tuple[float, float]:  # pragma: no cover - compiled
     """The tyre's force on the vehicle, N (negative while braking forward), and the slip."""
-    c1, c2, c3 = car.surfaces[surface_index(car, distance_m)]
+    row = car.surfaces[surface_index(car, distance_m)]
+    c1, c2, c3 = row[0], row[1], row[2]
     s = wheel_slip(vehicle_speed_m_s, wheel_speed_rad_s * car.wheel_radius_m, car.slip_speed_floor_m_s)
     return -car.wheel_load_n * burckhardt_mu(s, c1, c2, c3), s
 
 
+@numba.njit(cache=True)
 def tyre_linearisation(car: QuarterCar, vehicle_speed_m_s: float, wheel_speed_rad_s: float,
-                       distance_m: float) -> tuple[float, float]:
+                       distance_m: float) -> tuple[float, float]:  # pragma: no cover - compiled
     """``(g, c)``: the tyre force as ``g - c u`` about the present slip velocity ``u``, with
     ``c >= 0`` the law's local slope (N per m/s), ``g`` the explicit remainder (N)."""
     v, w_r = vehicle_speed_m_s, wheel_speed_rad_s * car.wheel_radius_m
-    c1, c2, c3 = car.surfaces[surface_index(car, distance_m)]
+    row = car.surfaces[surface_index(car, distance_m)]
+    c1, c2, c3 = row[0], row[1], row[2]
     scale = max(abs(v), abs(w_r), car.slip_speed_floor_m_s)
     s = (v - w_r) / scale
     force = -car.wheel_load_n * burckhardt_mu(s, c1, c2, c3)
@@ -91,8 +104,17 @@ def tyre_linearisation(car: QuarterCar, vehicle_speed_m_s: float, wheel_speed_ra
     return force + slope * (v - w_r), slope
 
 
+@numba.njit(cache=True, inline="always")
+def _turning(g, c, u, w, torque, m, j, r, dt_s):  # pragma: no cover - compiled
+    """A turning wheel's step: ``f = g - c u_next``, ``u_next = u + dt f (1/m + r^2/j) + dt r
+    torque / j``, solved for ``f``; returns ``(f, omega_next)``."""
+    f = (g - c * (u + dt_s * r * torque / j)) / (1.0 + c * dt_s * (1.0 / m + r * r / j))
+    return f, w + dt_s * (-torque - r * f) / j
+
+
+@numba.njit(cache=True)
 def reduced_wheel_step(car: QuarterCar, vehicle_speed_m_s: float, wheel_speed_rad_s: float, distance_m: float,
-                       brake_torque_limit_nm: float, dt_s: float) -> tuple[float, float, float, float]:
+                       brake_torque_limit_nm: float, dt_s: float):  # pragma: no cover - compiled
     """One step of the wheel and the vehicle on the reduced plant: ``(v, omega, tyre force on
     the vehicle, brake torque)`` after ``dt_s``.
 
@@ -105,15 +127,9 @@ def reduced_wheel_step(car: QuarterCar, vehicle_speed_m_s: float, wheel_speed_ra
     v, w = vehicle_speed_m_s, wheel_speed_rad_s
     g, c = tyre_linearisation(car, v, w, distance_m)
     u = v - w * r
-
-    def turning(torque: float) -> tuple[float, float]:
-        # f = g - c u_next, u_next = u + dt f (1/m + r^2/j) + dt r torque / j: solved for f.
-        f = (g - c * (u + dt_s * r * torque / j)) / (1.0 + c * dt_s * (1.0 / m + r * r / j))
-        return f, w + dt_s * (-torque - r * f) / j
-
     if w != 0.0:
         torque = math.copysign(brake_torque_limit_nm, w)
-        f, w_next = turning(torque)
+        f, w_next = _turning(g, c, u, w, torque, m, j, r, dt_s)
         if w_next != 0.0 and math.copysign(1.0, w_next) == math.copysign(1.0, w):
             return v + dt_s * f / m, w_next, f, torque
     # A stopped wheel (or one the pads stop in this step): locked, f = g - c (v + dt f / m),
@@ -122,7 +138,7 @@ def reduced_wheel_step(car: QuarterCar, vehicle_speed_m_s: float, wheel_speed_ra
     if abs(r * f) <= brake_torque_limit_nm:
         return v + dt_s * f / m, 0.0, f, -r * f
     torque = math.copysign(brake_torque_limit_nm, -r * f)  # the tyre turns it; the pads oppose
-    f, w_next = turning(torque)
+    f, w_next = _turning(g, c, u, 0.0, torque, m, j, r, dt_s)
     return v + dt_s * f / m, w_next, f, torque
 
 
@@ -131,23 +147,38 @@ def kinetic_energy_j(car: QuarterCar, vehicle_speed_m_s, wheel_speed_rad_s):
     return 0.5 * car.vehicle_mass_kg * vehicle_speed_m_s**2 + 0.5 * car.wheel_inertia_kg_m2 * wheel_speed_rad_s**2
 
 
+#: The columns of a :class:`VehicleLog`'s ``values``.
+LOG_FIELDS = ("tyre_force_n", "wheel_slip", "brake_work_j", "tyre_slip_work_j")
+
+
+@numba.njit(cache=True)
+def book_step(log, car: QuarterCar, vehicle_speed_m_s, wheel_speed_rad_s, tyre_force_n, brake_torque_nm,
+              dt_s):  # pragma: no cover - compiled
+    """Book one step in a log row (:data:`LOG_FIELDS`) with the velocities at its end: the tyre
+    force, the slip, the pads' work ``T omega dt`` and the tyre's slip work ``-f u dt``, J."""
+    r = car.wheel_radius_m
+    log[0] = tyre_force_n
+    log[1] = wheel_slip(vehicle_speed_m_s, wheel_speed_rad_s * r, car.slip_speed_floor_m_s)
+    log[2] += brake_torque_nm * wheel_speed_rad_s * dt_s
+    log[3] += -tyre_force_n * (vehicle_speed_m_s - wheel_speed_rad_s * r) * dt_s
+
+
 class VehicleLog:
-    """The quarter car's signals of a batch after each step, and the energy bookkeeping
-    (arrays of shape (B,); SI units): the plants update it, the loop records it."""
+    """The quarter car's signals of a batch after each step, and the energy bookkeeping:
+    ``values`` (B, 4) in :data:`LOG_FIELDS` order (SI units; the works >= 0 while braking),
+    updated by the plants' steps (:func:`book_step`), read by the loop."""
 
     def __init__(self, car: QuarterCar, batch_size: int) -> None:
         self.car = car
-        self.tyre_force_n = np.zeros(batch_size)
-        self.wheel_slip = np.zeros(batch_size)
-        #: Work of the pads' friction on the wheel and of the tyre's slip, J (both >= 0 when braking).
-        self.brake_work_j = np.zeros(batch_size)
-        self.tyre_slip_work_j = np.zeros(batch_size)
+        self.values = np.zeros((batch_size, len(LOG_FIELDS)))
 
     def after_step(self, b: int, vehicle_speed_m_s: float, wheel_speed_rad_s: float, tyre_force_n: float,
                    brake_torque_nm: float, dt_s: float) -> None:
         """Book one step of member ``b`` with the velocities at its end (the implicit step's)."""
-        r = self.car.wheel_radius_m
-        self.tyre_force_n[b] = tyre_force_n
-        self.wheel_slip[b] = wheel_slip(vehicle_speed_m_s, wheel_speed_rad_s * r, self.car.slip_speed_floor_m_s)
-        self.brake_work_j[b] += brake_torque_nm * wheel_speed_rad_s * dt_s
-        self.tyre_slip_work_j[b] += -tyre_force_n * (vehicle_speed_m_s - wheel_speed_rad_s * r) * dt_s
+        book_step(self.values[b], self.car, float(vehicle_speed_m_s), float(wheel_speed_rad_s), float(tyre_force_n),
+                  float(brake_torque_nm), float(dt_s))
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        if name in LOG_FIELDS:
+            return self.values[:, LOG_FIELDS.index(name)]
+        raise AttributeError(name)

@@ -1,0 +1,233 @@
+"""The quarter car's plants in the compiled loop: the ABS, the tyre, the wheel and the vehicle.
+
+:func:`ewb_mj.controllers.closed_loop.run_steps` takes a plant part by type; a vehicle
+scenario's part wraps the multibody or the reduced plant's (:class:`VehicleMultibodyRun`,
+:class:`VehicleReducedRun`) with the car (:class:`VehicleRun`). Per step, as the Python loop
+(:mod:`ewb_mj.loop.vehicle`, the plants' ``disc_mode="vehicle"``) does it, with the same
+kernels: the ABS turns the driver's demand into the controller's
+(:func:`ewb_mj.controllers.abs.abs_step`); the multibody plant hands the tyre's linearised
+force to MuJoCo (:func:`ewb_mj.plants.vehicle.tyre_linearisation`) and books what acted;
+the reduced plant steps the wheel and the vehicle together
+(:func:`ewb_mj.plants.vehicle.reduced_wheel_step`); a recorded row also writes the
+vehicle's columns (:data:`ewb_mj.loop.vehicle.VEHICLE_COLUMNS` order).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numba.extending import overload
+
+from ewb_mj.controllers.abs import AbsOptions, AbsState, abs_step
+from ewb_mj.controllers.closed_loop import (
+    DIVERGED,
+    MultibodyRun,
+    PlantSignals,
+    ReducedRun,
+    _region,
+    advance_plant,
+    plant_signals,
+    prepare_plant,
+    record_plant,
+    shape_demand,
+)
+from ewb_mj.plants.kernels import pad_friction_torque_nm
+from ewb_mj.plants.reduced import reduced_advance, reduced_clamp_force_n
+from ewb_mj.plants.vehicle import QuarterCar, book_step, reduced_wheel_step, tyre_linearisation
+
+__all__ = ["VehicleRun", "VehicleMultibodyRun", "VehicleReducedRun"]
+
+
+class VehicleRun(NamedTuple):
+    """The quarter car's part of a compiled run (arrays updated in place)."""
+
+    car: QuarterCar
+    log: np.ndarray  # (4,) the plant's VehicleLog row (ewb_mj.plants.vehicle.LOG_FIELDS)
+    abs_on: bool
+    abs_options: AbsOptions
+    abs_state: AbsState  # arrays of shape (1,)
+    abs_io: np.ndarray  # (4,) scratch: driver demand, wheel reading, accelerometer, demand
+    wheel_threshold_rad_s: float
+    accelerometer_bias_m_s2: float
+    motion: np.ndarray  # (3,) the last step's vehicle speed, m/s, acceleration, m/s^2, and driver demand, N
+    record: np.ndarray  # (rows, 10) the vehicle's columns
+    dt_s: float
+
+
+class VehicleMultibodyRun(NamedTuple):
+    """The multibody plant with the quarter car (the ``vehicle_x`` slide, the ``tyre_force`` actuator)."""
+
+    base: MultibodyRun
+    vehicle: VehicleRun
+    tyre_actuator: int
+    vehicle_dof: int
+    vehicle_q: int
+    actuator_biasprm: np.ndarray  # the model's (nu, 10)
+    tyre: np.ndarray  # (2,) the step's linearised tyre force: g, N, and slope c, N s/m
+
+
+class VehicleReducedRun(NamedTuple):
+    """The reduced plant with the quarter car."""
+
+    base: ReducedRun
+    vehicle: VehicleRun
+    motion_state: np.ndarray  # (2,) vehicle speed, m/s, and distance, m (the plant's, updated)
+    brake_torque_nm: np.ndarray  # (1,) the pads' torque of the last step (the plant's, updated)
+
+
+def _is(numba_type, cls) -> bool:
+    return getattr(numba_type, "instance_class", None) is cls
+
+
+@numba.njit(cache=True, inline="always")
+def _abs_demand(vehicle, wheel_speed_rad_s, demand):  # pragma: no cover
+    """The ABS on the driver's demand in ``demand[0]`` (or the driver's demand without it)."""
+    vehicle.motion[2] = demand[0]
+    if vehicle.abs_on:
+        io = vehicle.abs_io
+        io[0] = demand[0]
+        io[1] = wheel_speed_rad_s if abs(wheel_speed_rad_s) >= vehicle.wheel_threshold_rad_s else 0.0
+        io[2] = vehicle.motion[1] + vehicle.accelerometer_bias_m_s2
+        abs_step(vehicle.abs_options, vehicle.abs_state, vehicle.car.wheel_radius_m, vehicle.dt_s, io[0:1], io[1:2],
+                 io[2:3], io[3:4])
+        demand[0] = io[3]
+
+
+@numba.njit(cache=True, inline="always")
+def _after_motion(vehicle, speed_m_s):  # pragma: no cover
+    """The accelerometer's source: the vehicle's acceleration over the step."""
+    vehicle.motion[1] = (speed_m_s - vehicle.motion[0]) / vehicle.dt_s
+    vehicle.motion[0] = speed_m_s
+
+
+@numba.njit(cache=True, inline="always")
+def _record(vehicle, row, speed_m_s, wheel_rad_s, distance_m):  # pragma: no cover
+    rec, log, state = vehicle.record, vehicle.log, vehicle.abs_state
+    if row < rec.shape[0]:
+        rec[row, 0] = vehicle.motion[2]
+        rec[row, 1] = speed_m_s
+        rec[row, 2] = state.speed_estimate_m_s[0] if vehicle.abs_on else np.nan
+        rec[row, 3] = wheel_rad_s
+        rec[row, 4] = log[1]
+        rec[row, 5] = state.slip_estimate[0] if vehicle.abs_on else np.nan
+        rec[row, 6] = log[0]
+        rec[row, 7] = distance_m
+        rec[row, 8] = log[2]
+        rec[row, 9] = log[3]
+
+
+@overload(shape_demand, inline="always")
+def _shape_demand(plant, k, demand):
+    if _is(plant, VehicleMultibodyRun):
+        def impl(plant, k, demand):  # pragma: no cover
+            _abs_demand(plant.vehicle, plant.base.qvel[plant.base.state_index.disc_v], demand)
+        return impl
+    if _is(plant, VehicleReducedRun):
+        def impl(plant, k, demand):  # pragma: no cover
+            _abs_demand(plant.vehicle, plant.base.disc[0], demand)
+        return impl
+    return None
+
+
+@overload(prepare_plant, inline="always")
+def _prepare_plant(plant, k, load_torque_nm):
+    if _is(plant, VehicleMultibodyRun):
+        def impl(plant, k, load_torque_nm):  # pragma: no cover
+            base = plant.base
+            base.qfrc_applied[base.state_index.disc_v] = load_torque_nm
+            # The tyre for the coming step: its slope implicit (the actuator's velocity bias),
+            # the rest as its control (ewb_mj.plants.multibody.MujocoPlant._tyre_before_step).
+            g, c = tyre_linearisation(plant.vehicle.car, base.qvel[plant.vehicle_dof],
+                                      base.qvel[base.state_index.disc_v], base.qpos[plant.vehicle_q])
+            plant.actuator_biasprm[plant.tyre_actuator, 2] = -c
+            base.views.ctrl[plant.tyre_actuator] = g
+            plant.tyre[0] = g
+            plant.tyre[1] = c
+        return impl
+    if _is(plant, VehicleReducedRun):
+        def impl(plant, k, load_torque_nm):  # pragma: no cover
+            pass
+        return impl
+    return None
+
+
+@overload(advance_plant, inline="always")
+def _advance_plant(plant, k, motor_voltage_v, mu):
+    if _is(plant, VehicleMultibodyRun):
+        def impl(plant, k, motor_voltage_v, mu):  # pragma: no cover
+            status = advance_plant(plant.base, k, motor_voltage_v, mu)
+            if status != 0:
+                return status
+            base, vehicle = plant.base, plant.vehicle
+            v, w = base.qvel[plant.vehicle_dof], base.qvel[base.state_index.disc_v]
+            force = plant.tyre[0] - plant.tyre[1] * (v - w * vehicle.car.wheel_radius_m)
+            torque = pad_friction_torque_nm(base.qfrc_constraint, base.qfrc_passive, base.index)
+            book_step(vehicle.log, vehicle.car, v, w, force, torque, vehicle.dt_s)
+            _after_motion(vehicle, v)
+            return 0
+        return impl
+    if _is(plant, VehicleReducedRun):
+        def impl(plant, k, motor_voltage_v, mu):  # pragma: no cover
+            base, vehicle = plant.base, plant.vehicle
+            m = base.mu_index_steps[k]
+            r = _region(base, m)
+            x, disc, dt = base.x, base.disc, base.dt_s
+            reduced_advance(x, base.region_ad[r], base.region_bd[r], base.region_ed[r], motor_voltage_v,
+                            base.scratch)
+            disc[1] = disc[1] + disc[0] * dt
+            r = _region(base, m)  # the new flank, the old rotation (as the plant's clamp force reads it)
+            force = reduced_clamp_force_n(x, base.region_c0[r], base.region_f0[r])
+            limit = 2.0 * mu * force * base.effective_radius_m
+            state = plant.motion_state
+            v_next, w_next, tyre_force, torque = reduced_wheel_step(vehicle.car, state[0], disc[0], state[1], limit,
+                                                                    dt)
+            state[0] = v_next
+            state[1] = state[1] + v_next * dt
+            disc[0] = w_next
+            plant.brake_torque_nm[0] = torque
+            book_step(vehicle.log, vehicle.car, v_next, w_next, tyre_force, torque, dt)
+            _after_motion(vehicle, v_next)
+            if (k + 1) % base.check_every == 0:
+                for j in range(x.shape[0]):
+                    if not math.isfinite(x[j]):
+                        return DIVERGED
+            return 0
+        return impl
+    return None
+
+
+@overload(plant_signals, inline="always")
+def _plant_signals(plant, k, mu):
+    if _is(plant, VehicleMultibodyRun):
+        def impl(plant, k, mu):  # pragma: no cover
+            return plant_signals(plant.base, k, mu)
+        return impl
+    if _is(plant, VehicleReducedRun):
+        def impl(plant, k, mu):  # pragma: no cover
+            base = plant.base
+            x, disc = base.x, base.disc
+            r = _region(base, base.mu_index_steps[k])
+            return PlantSignals(
+                clamp_force_n=reduced_clamp_force_n(x, base.region_c0[r], base.region_f0[r]), motor_angle_rad=x[2],
+                motor_speed_rad_s=x[3], motor_current_a=x[4], wedge_position_m=x[0],
+                brake_torque_nm=plant.brake_torque_nm[0], disc_speed_rad_s=disc[0], disc_angle_rad=disc[1])
+        return impl
+    return None
+
+
+@overload(record_plant, inline="always")
+def _record_plant(plant, row):
+    if _is(plant, VehicleMultibodyRun):
+        def impl(plant, row):  # pragma: no cover
+            base = plant.base
+            _record(plant.vehicle, row, base.qvel[plant.vehicle_dof], base.qvel[base.state_index.disc_v],
+                    base.qpos[plant.vehicle_q])
+        return impl
+    if _is(plant, VehicleReducedRun):
+        def impl(plant, row):  # pragma: no cover
+            _record(plant.vehicle, row, plant.motion_state[0], plant.base.disc[0], plant.motion_state[1])
+        return impl
+    return None
