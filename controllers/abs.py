@@ -6,7 +6,14 @@ It turns the driver's clamp-force demand into the demand the brake controller re
 * the wheel speed of the wheel-speed sensor (``omega``, rad/s; zero below its threshold),
 * a vehicle speed *estimate* ``v_est``: the longitudinal accelerometer integrated
   (with its bias), never below the wheel's circumferential speed ``|omega| R`` (a braked
-  wheel does not turn faster than the car rolls),
+  wheel does not turn faster than the car rolls), and re-synced to ``|omega| R`` when the
+  ABS has released the brake (force below ``released_force_n``) and the wheel has spun up
+  (its acceleration below ``rolling_acceleration_m_s2``: it rolls with the car), as
+  production ABS does. Without the re-sync the accelerometer's bias, integrated over a
+  long stop on ice (0.05 m/s^2 over 55 s), left the estimate metres per second high and
+  the ABS holding a released wheel that did not slip; leaning the estimate on the target
+  slip instead (``|omega| R / (1 - lambda*)``) made the slip estimate equal its target by
+  construction, and the regulator blind,
 * the slip estimate ``lambda = (v_est - |omega| R) / max(v_est, v_floor)``.
 
 The law is a slip regulator with a target slip ``lambda*`` near the tyre law's peak
@@ -32,7 +39,10 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-__all__ = ["AbsOptions", "AbsState", "SlipController", "abs_step"]
+__all__ = ["AbsOptions", "AbsState", "SlipController", "abs_step", "options_for_lag", "NOMINAL_LAG_S"]
+
+#: The wedge brake's force lag the nominal gains are tuned for, s.
+NOMINAL_LAG_S = 0.02
 
 
 class AbsOptions(NamedTuple):
@@ -46,6 +56,19 @@ class AbsOptions(NamedTuple):
     off_speed_m_s: float = 1.0
     slip_speed_floor_m_s: float = 0.5
     cycle_slip: float = 0.2  # a slip excursion above this counts one ABS cycle
+    released_force_n: float = 50.0  # the ABS's force below this: released (ice needs some 500 N)
+    rolling_acceleration_m_s2: float = 2.0  # a released wheel slower than this has spun up: it rolls with the car
+
+
+def options_for_lag(lag_s: float, base: AbsOptions | None = None) -> AbsOptions:
+    """The regulator retuned for an actuator whose force lags by ``lag_s``, s (the nominal
+    gains suit the wedge brake's force loop, about 20 ms): ``K_p`` and the build rate scale
+    with ``0.02 / lag``, ``K_i`` with its square, keeping ``K_p k tau`` and the integral's
+    share of the loop as they are."""
+    o = base or AbsOptions()
+    ratio = NOMINAL_LAG_S / lag_s
+    return o._replace(proportional_n=o.proportional_n * ratio, integral_n_per_s=o.integral_n_per_s * ratio**2,
+                      build_rate_n_per_s=o.build_rate_n_per_s * ratio)
 
 
 class AbsState(NamedTuple):
@@ -57,6 +80,7 @@ class AbsState(NamedTuple):
     building: np.ndarray  # 1.0 until the slip first reaches its target
     cycles: np.ndarray  # slip excursions above cycle_slip so far
     above: np.ndarray  # 1.0 while above cycle_slip
+    last_wheel_m_s: np.ndarray  # the last wheel reading, |omega| R
 
 
 @numba.njit(cache=True)
@@ -68,9 +92,17 @@ def abs_step(o, state, wheel_radius_m, dt_s, driver_demand_n, wheel_speed_rad_s,
         wheel = abs(wheel_speed_rad_s[b]) * wheel_radius_m
         travel = 1.0 if wheel_speed_rad_s[b] >= 0.0 else -1.0
         est = state.speed_estimate_m_s[b]
-        est = wheel if np.isnan(est) else est + travel * acceleration_m_s2[b] * dt_s
+        if np.isnan(est):
+            est = wheel
+        else:
+            est += travel * acceleration_m_s2[b] * dt_s
+            wheel_accel = (wheel - state.last_wheel_m_s[b]) / dt_s
+            if (state.building[b] == 0.0 and state.integral_n[b] <= o.released_force_n
+                    and abs(wheel_accel) < o.rolling_acceleration_m_s2):
+                est = wheel  # released and spun up: the wheel rolls at the car's speed (re-sync)
         est = max(est, wheel)
         state.speed_estimate_m_s[b] = est
+        state.last_wheel_m_s[b] = wheel
         slip = (est - wheel) / max(est, o.slip_speed_floor_m_s)
         state.slip_estimate[b] = slip
         driver = driver_demand_n[b]
@@ -108,7 +140,7 @@ class SlipController:
     def reset(self, batch_size: int) -> None:
         """Clear the states of ``batch_size`` cars (the speed estimate starts at the first wheel reading)."""
         self.state = AbsState(np.full(batch_size, np.nan), np.zeros(batch_size), np.zeros(batch_size),
-                              np.ones(batch_size), np.zeros(batch_size), np.zeros(batch_size))
+                              np.ones(batch_size), np.zeros(batch_size), np.zeros(batch_size), np.zeros(batch_size))
 
     @property
     def speed_estimate_m_s(self) -> np.ndarray:

@@ -21,7 +21,8 @@ _KERNEL_SOURCES = ("ewb_mj/model/params.py", "ewb_mj/model/interpolation.py", "e
                    "controllers/closed_loop.py", "controllers/hold.py", "controllers/inner_loops.py",
                    "controllers/cascaded.py", "controllers/trajectory.py", "controllers/state_feedback.py",
                    "controllers/hybrid.py", "controllers/open_loop.py", "controllers/abs.py",
-                   "ewb_mj/plants/vehicle.py", "ewb_mj/model/tyre.py", "controllers/vehicle_steps.py")
+                   "ewb_mj/plants/vehicle.py", "ewb_mj/model/tyre.py", "controllers/vehicle_steps.py",
+                   "ewb_mj/loop/ideal_brake.py")
 
 
 def _kernel_cache_dir() -> Path:

@@ -32,9 +32,10 @@ SPEED_RANGE_KMH = (1.0, 250.0)
 
 def stop_duration_s(params: BrakeParameters, speed_m_s: float, surfaces: tuple[tuple[str, float], ...]) -> float:
     """A run long enough to stop and rest: the stop at the slowest surface's locked wheel,
-    with 30 % margin, from ``T_STEP_S``, and ``REST_S`` at rest."""
+    with 60 % margin (an ABS with a slow actuator stops later), from ``T_STEP_S``, and
+    ``REST_S`` at rest."""
     slowest = min(locked_mu(SURFACES[name]) for name, _ in surfaces)
-    return T_STEP_S + 1.3 * abs(speed_m_s) / (slowest * params.gravity_m_s2) + REST_S
+    return T_STEP_S + 1.6 * abs(speed_m_s) / (slowest * params.gravity_m_s2) + REST_S
 
 
 def vehicle_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direction: str = "forward",

@@ -1,0 +1,78 @@
+"""The conventional baseline: the same quarter car with an ideal brake behind a first-order lag.
+
+A hydraulic-like actuator: the clamp force follows the demand (the ABS's, or the
+driver's) through ``F' = (F_demand - F) / tau`` (exact per step), and the pads turn it
+into a Coulomb torque ``2 mu F r_eff`` with stick at standstill, on the reduced plant's
+wheel and vehicle (:func:`ewb_mj.plants.vehicle.reduced_wheel_step`, the same tyre law).
+The ABS is the wedge brake's (:func:`ewb_mj.controllers.abs.abs_step`), retuned for the lag
+(:func:`ewb_mj.controllers.abs.options_for_lag`). The loop is compiled; its series carry
+the vehicle's columns, so :func:`ewb_mj.studies.stopping.stopping_metrics` reads it as any stop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ewb_mj.controllers.abs import AbsState, abs_step, options_for_lag
+from ewb_mj.loop.scenarios import Scenario
+from ewb_mj.model.params import BrakeParameters
+from ewb_mj.plants.vehicle import book_step, quarter_car, reduced_wheel_step
+
+__all__ = ["lagged_brake_stop"]
+
+#: Recorded columns of the kernel, in order.
+_COLUMNS = ("driver_demand_n", "demand_n", "clamp_force_n", "vehicle_speed_m_s", "wheel_speed_rad_s", "wheel_slip",
+            "distance_m", "tyre_force_n", "brake_work_j", "tyre_slip_work_j", "brake_torque_nm")
+
+
+@numba.njit(cache=True)
+def _stop_kernel(car, abs_on, options, state, lag_s, pad_mu, effective_radius_m, demand_steps, v0, threshold_rad_s,
+                 bias_m_s2, dt_s, record):  # pragma: no cover - compiled
+    n = demand_steps.shape[0]
+    v, w, x, force = v0, v0 / car.wheel_radius_m, 0.0, 0.0
+    accel = 0.0
+    decay = 1.0 - math.exp(-dt_s / lag_s)
+    log = np.zeros(4)
+    io = np.zeros(4)
+    for k in range(n):
+        driver = demand_steps[k]
+        demand = driver
+        if abs_on:
+            io[0] = driver
+            io[1] = w if abs(w) >= threshold_rad_s else 0.0
+            io[2] = accel + bias_m_s2
+            abs_step(options, state, car.wheel_radius_m, dt_s, io[0:1], io[1:2], io[2:3], io[3:4])
+            demand = io[3]
+        force += decay * (demand - force)
+        limit = 2.0 * pad_mu * force * effective_radius_m
+        v_next, w, tyre, torque = reduced_wheel_step(car, v, w, x, limit, dt_s)
+        accel = (v_next - v) / dt_s
+        v = v_next
+        x += v * dt_s
+        book_step(log, car, v, w, tyre, torque, dt_s)
+        row = record[k]
+        row[0], row[1], row[2], row[3], row[4], row[5] = driver, demand, force, v, w, log[1]
+        row[6], row[7], row[8], row[9], row[10] = x, tyre, log[2], log[3], torque
+
+
+def lagged_brake_stop(params: BrakeParameters, scenario: Scenario, lag_s: float) -> dict[str, np.ndarray]:
+    """The vehicle scenario ``scenario`` with the ideal brake behind a lag of ``lag_s``, s
+    (its ABS as the scenario says); the series (``t_s`` and :data:`_COLUMNS`, shape (T,))."""
+    if not (math.isfinite(lag_s) and lag_s > 0):
+        raise ValueError(f"lag: must be > 0 s, got {lag_s}")
+    setup = scenario.vehicle
+    car = quarter_car(params, setup.surfaces)
+    dt = params.timestep_s
+    n = int(round(scenario.duration_s / dt))
+    times = np.arange(n) * dt
+    state = AbsState(np.full(1, np.nan), np.zeros(1), np.zeros(1), np.ones(1), np.zeros(1), np.zeros(1), np.zeros(1))
+    record = np.zeros((n, len(_COLUMNS)))
+    _stop_kernel(car, bool(setup.abs_on), options_for_lag(lag_s), state, float(lag_s), float(scenario.mu(0.0)),
+                 float(params.effective_radius_m), scenario.demand_n.sample(times), float(setup.initial_speed_m_s),
+                 float(params.wheel_speed_threshold_rad_s), float(params.accelerometer_bias_m_s2), float(dt), record)
+    series = {name: record[:, j] for j, name in enumerate(_COLUMNS)}
+    series["t_s"] = times + dt
+    return series
