@@ -8,7 +8,8 @@ It turns the driver's clamp-force demand into the demand the brake controller re
   (with its bias), never below the wheel's circumferential speed ``|omega| R`` (a braked
   wheel does not turn faster than the car rolls), and re-synced to ``|omega| R`` when the
   ABS has released the brake (force below ``released_force_n``) and the wheel has spun up
-  (its acceleration below ``rolling_acceleration_m_s2``: it rolls with the car), as
+  (its acceleration below ``rolling_acceleration_m_s2`` for ``rolling_time_s``: it rolls
+  with the car), as
   production ABS does. Without the re-sync the accelerometer's bias, integrated over a
   long stop on ice (0.05 m/s^2 over 55 s), left the estimate metres per second high and
   the ABS holding a released wheel that did not slip; leaning the estimate on the target
@@ -39,7 +40,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-__all__ = ["AbsOptions", "AbsState", "SlipController", "abs_step", "options_for_lag", "NOMINAL_LAG_S"]
+__all__ = ["AbsOptions", "AbsState", "SlipController", "abs_step", "options_for_lag", "new_abs_state", "NOMINAL_LAG_S"]
 
 #: The wedge brake's force lag the nominal gains are tuned for, s.
 NOMINAL_LAG_S = 0.02
@@ -58,6 +59,7 @@ class AbsOptions(NamedTuple):
     cycle_slip: float = 0.2  # a slip excursion above this counts one ABS cycle
     released_force_n: float = 50.0  # the ABS's force below this: released (ice needs some 500 N)
     rolling_acceleration_m_s2: float = 2.0  # a released wheel slower than this has spun up: it rolls with the car
+    rolling_time_s: float = 0.02  # ... for this long
 
 
 def options_for_lag(lag_s: float, base: AbsOptions | None = None) -> AbsOptions:
@@ -81,6 +83,15 @@ class AbsState(NamedTuple):
     cycles: np.ndarray  # slip excursions above cycle_slip so far
     above: np.ndarray  # 1.0 while above cycle_slip
     last_wheel_m_s: np.ndarray  # the last wheel reading, |omega| R
+    rolling_s: np.ndarray  # how long the released wheel's acceleration has stayed small, s
+
+
+def new_abs_state(batch_size: int) -> AbsState:
+    """The state of ``batch_size`` cars before their first reading."""
+    state = AbsState(*(np.zeros(batch_size) for _ in AbsState._fields))
+    state.speed_estimate_m_s[:] = np.nan
+    state.building[:] = 1.0
+    return state
 
 
 @numba.njit(cache=True)
@@ -99,6 +110,10 @@ def abs_step(o, state, wheel_radius_m, dt_s, driver_demand_n, wheel_speed_rad_s,
             wheel_accel = (wheel - state.last_wheel_m_s[b]) / dt_s
             if (state.building[b] == 0.0 and state.integral_n[b] <= o.released_force_n
                     and abs(wheel_accel) < o.rolling_acceleration_m_s2):
+                state.rolling_s[b] += dt_s
+            else:
+                state.rolling_s[b] = 0.0
+            if state.rolling_s[b] >= o.rolling_time_s:
                 est = wheel  # released and spun up: the wheel rolls at the car's speed (re-sync)
         est = max(est, wheel)
         state.speed_estimate_m_s[b] = est
@@ -139,8 +154,7 @@ class SlipController:
 
     def reset(self, batch_size: int) -> None:
         """Clear the states of ``batch_size`` cars (the speed estimate starts at the first wheel reading)."""
-        self.state = AbsState(np.full(batch_size, np.nan), np.zeros(batch_size), np.zeros(batch_size),
-                              np.ones(batch_size), np.zeros(batch_size), np.zeros(batch_size), np.zeros(batch_size))
+        self.state = new_abs_state(batch_size)
 
     @property
     def speed_estimate_m_s(self) -> np.ndarray:

@@ -136,12 +136,12 @@ def _reduced_run(plant, scenario, times: np.ndarray, mu_steps: np.ndarray) -> Re
 def _vehicle_run(plant, road, base, n_rows: int):
     """The quarter car's part around a plant's (``road``: the run's
     :class:`ewb_mj.loop.vehicle.VehicleLoop`; its ABS state and the plant's log are shared)."""
-    from ewb_mj.controllers.abs import AbsOptions, AbsState
+    from ewb_mj.controllers.abs import AbsOptions, new_abs_state
     from ewb_mj.controllers.vehicle_steps import VehicleMultibodyRun, VehicleReducedRun, VehicleRun
     from ewb_mj.loop.vehicle import VEHICLE_COLUMNS
 
     on = road.abs is not None
-    state = road.abs.state if on else AbsState(*(np.zeros(1) for _ in AbsState._fields))
+    state = road.abs.state if on else new_abs_state(1)
     vehicle = VehicleRun(
         car=plant.car, log=plant.vehicle.values[0], abs_on=on, abs_options=road.abs.options if on else AbsOptions(),
         abs_state=state, abs_io=np.zeros(4), wheel_threshold_rad_s=float(road.threshold_rad_s),

@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-from ewb_mj.controllers.abs import AbsState, abs_step, options_for_lag
+from ewb_mj.controllers.abs import abs_step, new_abs_state, options_for_lag
 from ewb_mj.loop.scenarios import Scenario
 from ewb_mj.model.params import BrakeParameters
 from ewb_mj.plants.vehicle import book_step, quarter_car, reduced_wheel_step
@@ -68,7 +68,7 @@ def lagged_brake_stop(params: BrakeParameters, scenario: Scenario, lag_s: float)
     dt = params.timestep_s
     n = int(round(scenario.duration_s / dt))
     times = np.arange(n) * dt
-    state = AbsState(np.full(1, np.nan), np.zeros(1), np.zeros(1), np.ones(1), np.zeros(1), np.zeros(1), np.zeros(1))
+    state = new_abs_state(1)
     record = np.zeros((n, len(_COLUMNS)))
     _stop_kernel(car, bool(setup.abs_on), options_for_lag(lag_s), state, float(lag_s), float(scenario.mu(0.0)),
                  float(params.effective_radius_m), scenario.demand_n.sample(times), float(setup.initial_speed_m_s),

@@ -71,6 +71,10 @@ def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int
         from ewb_mj.plants.reduced import ReducedPlant
 
         operating = max(max(scenario.demand_n.values), 1e3)
+        if car is not None:  # linearised where the stop runs: the force that holds the tyre at its peak
+            from ewb_mj.plants.vehicle import peak_tyre_clamp_force_n
+
+            operating = max(peak_tyre_clamp_force_n(params, car, float(scenario.mu(0.0))), 1e3)
         return ReducedPlant(params, batch_size=scenario.batch_size, control_period_s=control_period_s,
                             operating_clamp_force_n=operating, disc_mode=scenario.disc_mode, seed=seed, car=car)
     raise ValueError(f"unknown plant {kind!r}; known: {', '.join(PLANT_KINDS)}")

@@ -36,8 +36,8 @@ burckhardt_slope = numba.njit(cache=True, inline="always")(tyre.burckhardt_slope
 wheel_slip = numba.njit(cache=True, inline="always")(tyre.wheel_slip)
 
 __all__ = ["QuarterCar", "quarter_car", "surface_index", "tyre_force_n", "tyre_linearisation", "reduced_wheel_step",
-           "kinetic_energy_j", "VehicleLog", "LOG_FIELDS", "book_step", "burckhardt_mu", "burckhardt_slope",
-           "wheel_slip"]
+           "kinetic_energy_j", "VehicleLog", "peak_tyre_clamp_force_n", "LOG_FIELDS", "book_step", "burckhardt_mu",
+           "burckhardt_slope", "wheel_slip"]
 
 
 class QuarterCar(NamedTuple):
@@ -67,6 +67,14 @@ def quarter_car(p: BrakeParameters, surfaces: tuple[tuple[str, float], ...] = ((
         surfaces=np.array([SURFACES[name] for name, _ in surfaces], dtype=float),
         surface_from_m=np.array([start for _, start in surfaces], dtype=float),
     )
+
+
+def peak_tyre_clamp_force_n(p: BrakeParameters, car: QuarterCar, pad_mu: float) -> float:
+    """The clamp force whose pad torque ``2 mu F r_eff`` equals the tyre's torque at the first
+    surface's peak friction, N (where an ABS stop runs on that surface)."""
+    c1, c2, c3 = (float(c) for c in car.surfaces[0])
+    peak = tyre.peak_mu(tyre.Surface(c1, c2, c3))
+    return peak * car.wheel_load_n * car.wheel_radius_m / (2.0 * max(pad_mu, 1e-6) * p.effective_radius_m)
 
 
 @numba.njit(cache=True)

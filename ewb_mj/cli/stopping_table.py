@@ -1,0 +1,86 @@
+"""``ewb-mj stopping-table``: stopping distances of the wedge brake and of a lagged conventional
+brake, ABS on and off, on each surface (markdown, JSON, a plot against distance)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from ewb_mj.cli.common import (
+    UsageError,
+    add_params_options,
+    check_controller,
+    dumps,
+    finite_float,
+    output_path,
+    params_from_args,
+    prepare_out_dir,
+    write_atomic,
+)
+
+__all__ = ["register", "run"]
+
+PLANTS = {"reduced": ("linear",), "multibody": ("mujoco",), "both": ("linear", "mujoco")}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("stopping-table", help="stopping distances per surface, ABS on/off, wedge brake against a "
+                                              "lagged conventional brake")
+    p.add_argument("--out", type=output_path, required=True, help="directory for stopping.md, .json, stops.png")
+    p.add_argument("--speed-kmh", type=finite_float, default=100.0, help="initial speed, km/h (default 100)")
+    p.add_argument("--surfaces", default="dry,wet,snow,ice", help="surfaces (default dry,wet,snow,ice)")
+    p.add_argument("--controllers", default="cascaded", metavar="SPEC,...",
+                   help="the wedge brake's controllers (default cascaded)")
+    p.add_argument("--plant", default="both", help="reduced | multibody | both (default)")
+    p.add_argument("--lags", default="0.05,0.1,0.15", metavar="S,...",
+                   help="the conventional brake's lags, s (default 0.05,0.1,0.15)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    add_params_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ewb_mj.model.tyre import SURFACES
+    from ewb_mj.studies.stopping_table import plot_stops, run_stopping_table, stopping_cases, table_markdown
+
+    params = params_from_args(args)
+    if not 1.0 <= args.speed_kmh <= 250.0:
+        raise UsageError(f"--speed-kmh: must be in [1, 250] km/h, got {args.speed_kmh:g}")
+    surfaces = [s.strip() for s in args.surfaces.split(",") if s.strip()]
+    unknown = [s for s in surfaces if s not in SURFACES]
+    if not surfaces or unknown:
+        raise UsageError(f"--surfaces: unknown {', '.join(unknown) or '(none given)'}; known: {', '.join(SURFACES)}")
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    for spec in controllers:
+        check_controller("--controllers", spec)
+    if args.plant not in PLANTS:
+        raise UsageError(f"--plant: must be reduced, multibody or both, got {args.plant!r}")
+    try:
+        lags = [float(x) for x in args.lags.split(",") if x.strip()]
+    except ValueError:
+        raise UsageError(f"--lags: expected seconds separated by commas, got {args.lags!r}") from None
+    if any(not 1e-3 <= lag <= 1.0 for lag in lags):
+        raise UsageError(f"--lags: every lag must be in [0.001, 1] s, got {args.lags}")
+    if not 1 <= args.workers <= 64:
+        raise UsageError(f"--workers: must be in [1, 64], got {args.workers}")
+    cases = stopping_cases(args.speed_kmh, surfaces, controllers, PLANTS[args.plant], lags)
+    out = prepare_out_dir(args.out)
+    show = sys.stderr.isatty()
+
+    def progress(iterable, total):
+        if not show:
+            return iterable
+        from tqdm import tqdm
+
+        return tqdm(iterable, total=total, unit="stop", desc="stopping-table")
+
+    start = time.time()
+    rows, series = run_stopping_table(params, cases, workers=args.workers, progress=progress)
+    write_atomic(out / "stopping.md", table_markdown(rows, args.speed_kmh))
+    write_atomic(out / "stopping.json", dumps(rows) + "\n")
+    if series:
+        write_atomic(out / "stops.png", plot_stops(series, args.speed_kmh))
+    sys.stdout.write(f"{len(rows)} stops in {time.time() - start:.0f} s; wrote {out / 'stopping.md'}, "
+                     f"{out / 'stopping.json'}" + (f", {out / 'stops.png'}" if series else "") + "\n")
+    return 0
