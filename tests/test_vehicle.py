@@ -169,3 +169,21 @@ def test_bad_vehicle_input_is_one_line(tmp_path, capsys, argv, needle):
     rc, err = run_main(argv + ["--out", str(out)], capsys)
     assert rc == 2 and needle in err and len(err.strip().splitlines()) == 1, err
     assert not out.exists()
+
+
+def test_recording_of_an_abs_stop_draws_the_tyre_force(tmp_path, capsys):
+    from ewb_mj.viz.readback import read_column, read_scalars
+
+    path = tmp_path / "stop.rrd"
+    rc, err = run_main(["simulate", "--scenario", "emergency-stop", "--speed-kmh", "30", "--duration", "0.3",
+                        "--rerun", str(path), "--out", str(tmp_path / "out")], capsys)
+    assert rc == 0, err
+    t, vectors = read_column(path, "world/tyre/force_1mm_per_kN", "Arrows3D:vectors")
+    assert len(t) > 10
+    with open(tmp_path / "out" / "timeseries.csv") as fh:
+        import csv
+
+        rows = {round(float(r["t_s"]), 6): float(r["tyre_force_n"]) for r in csv.DictReader(fh)}
+    for ti, v in zip(t[::20], vectors[::20], strict=True):
+        assert v[0][0] == pytest.approx(rows[round(ti, 6)] * 1e-6, abs=1e-9)  # 1 mm per kN, the run's force
+    assert len(read_scalars(path, "signals/clamp_force_n")[0]) > 0

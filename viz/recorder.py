@@ -77,6 +77,7 @@ __all__ = [
     "SIGNAL_LABELS",
     "MESH_ENTITIES",
     "FORCE_SCALE_M_PER_N",
+    "TYRE_ENTITY",
     "CONTACT_ENTITY",
     "FRICTION_ENTITY",
     "exaggerated_poses",
@@ -89,6 +90,8 @@ __all__ = [
 FORCE_SCALE_M_PER_N = 1e-6
 CONTACT_ENTITY = "world/contacts/force_1mm_per_kN"
 FRICTION_ENTITY = "world/friction/force_1mm_per_kN"
+#: The quarter car's tyre force at the contact patch (vehicle scenarios), same scale.
+TYRE_ENTITY = "world/tyre/force_1mm_per_kN"
 
 #: Part mesh -> (body that carries it, entity path of the mesh).
 MESH_ENTITIES: dict[str, tuple[str, str]] = {
@@ -446,6 +449,15 @@ class RerunRecorder:
     def _empty_frames() -> dict[str, list]:
         return {"t": [], "pos": [], "quat": [], "contacts": [], "friction": []}
 
+    def log_tyre_force(self, t_s: float, tyre_force_n: float, wheel_radius_m: float) -> None:
+        """The tyre's longitudinal force on the road at the contact patch (below the wheel's
+        centre by ``wheel_radius_m``), an arrow at 1 mm per kN (force on the vehicle: negative
+        while braking forward, drawn along -x)."""
+        self.rec.set_time("sim_time", duration=float(t_s))
+        self.rec.log(TYRE_ENTITY, rr.Arrows3D(origins=[[0.0, 0.0, -wheel_radius_m]],
+                                              vectors=[[tyre_force_n * FORCE_SCALE_M_PER_N, 0.0, 0.0]],
+                                              colors=[(255, 140, 0)], radii=[0.001]))
+
     def log_scalars(self, t_s: float, values: dict[str, float]) -> bool:
         """Log scalar signals at ``t_s`` under ``signals/<name>`` (buffered, sent in chunks).
 
@@ -547,7 +559,9 @@ class RunRecording:
 
     def frame(self, t_s: float, plant) -> None:
         if hasattr(plant, "data"):
-            self.recorder.maybe_log_frame(t_s, plant.data[0], plant.pad_friction_n[0])
+            logged = self.recorder.maybe_log_frame(t_s, plant.data[0], plant.pad_friction_n[0])
+            if logged and getattr(plant, "vehicle", None) is not None:
+                self.recorder.log_tyre_force(t_s, float(plant.vehicle.tyre_force_n[0]), plant.car.wheel_radius_m)
 
     def rows(self, t_s: np.ndarray, series: dict[str, np.ndarray]) -> None:
         self.recorder.log_scalar_series(t_s, {n: series[n] for n in self._names})

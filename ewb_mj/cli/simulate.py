@@ -362,7 +362,6 @@ def run(args: argparse.Namespace) -> int:
     diverged = None
     try:
         if args.rerun is not None or args.spawn:
-            from ewb_mj.plants.multibody import compile_model
             from ewb_mj.viz.recorder import RerunRecorder, RunRecording
 
             if args.rerun is not None:
@@ -370,7 +369,7 @@ def run(args: argparse.Namespace) -> int:
                                                prefix=f".{args.rerun.name}.", suffix=".tmp.rrd")
                 os.close(fd)
             recorder = RerunRecorder(Path(rrd_tmp) if rrd_tmp else None, params,
-                                     compile_model(params, model_path=args.model), exaggeration=args.exaggeration,
+                                     plant.model, exaggeration=args.exaggeration,
                                      spawn=args.spawn, scalar_rate_hz=1000.0)
             recorder.log_static()
             recording = RunRecording(recorder)
