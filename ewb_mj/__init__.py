@@ -48,3 +48,24 @@ if "NUMBA_CACHE_DIR" not in os.environ:
     os.environ["NUMBA_CACHE_DIR"] = str(_kernel_cache_dir())
     if "numba" in sys.modules:  # imported first (e.g. by controllers): its config is read already
         sys.modules["numba"].config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+
+
+def tolerate_kernel_cache_errors() -> None:
+    """Let a compiled kernel run when its on-disk cache cannot be written (a full disk,
+    ``EFBIG`` under ``ulimit -f``, a read-only cache folder): numba raises the ``OSError``
+    from the first call of the kernel otherwise. The kernel is then compiled in memory
+    for this process only, and nothing is said. Idempotent; imports numba."""
+    from numba.core import caching
+
+    save = caching.Cache.save_overload
+    if getattr(save, "_ewb_tolerant", False):
+        return
+
+    def save_overload(self, sig, data):
+        try:
+            save(self, sig, data)
+        except OSError:  # numba removes its own temporary file; the kernel stays compiled in memory
+            pass
+
+    save_overload._ewb_tolerant = True
+    caching.Cache.save_overload = save_overload

@@ -4,14 +4,18 @@ interrupted or failed write leaves the earlier file intact)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import signal
+import stat
 import tempfile
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["read_user_text", "write_atomic", "dumps"]
+__all__ = ["read_user_text", "write_atomic", "write_files_atomic", "write_target", "NotARegularFileError", "dumps"]
 
 
 def read_user_text(path: Path, what: str, error: type[Exception] = ValueError) -> str:
@@ -36,24 +40,129 @@ def read_user_text(path: Path, what: str, error: type[Exception] = ValueError) -
         raise error(f"{path}: cannot read ({exc.strerror})") from None
 
 
-def write_atomic(path: Path, data: str | bytes) -> None:
-    """Write a file atomically: a temporary file in the same directory, then rename."""
+class NotARegularFileError(OSError):
+    """The target of a write exists and is not a regular file (a directory, a device, a FIFO)."""
+
+
+def _file_kind(mode: int) -> str:
+    for test, kind in ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return kind
+    return "not a regular file"
+
+
+def write_target(path: Path) -> Path:
+    """The file a write to ``path`` replaces: ``path`` itself, or, for a symbolic link, the file
+    it points to (resolved; the link stays a link). :class:`NotARegularFileError` when that
+    exists and is not a regular file."""
     path = Path(path)
-    mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
     try:
-        with os.fdopen(fd, mode) as fh:
-            fh.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file ordinary permissions
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        return target
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot write ({exc.strerror})", str(path)) from None
+    if not stat.S_ISREG(mode):
+        raise NotARegularFileError(None, f"exists and is {_file_kind(mode)}, not a file; nothing written", str(path))
+    return target
+
+
+def _named(exc: OSError, path: Path) -> OSError:
+    """``exc`` naming the target ``path`` (not a temporary file), as "cannot write (reason)"."""
+    if isinstance(exc, NotARegularFileError):
+        return exc
+    return OSError(exc.errno, f"cannot write ({exc.strerror or exc})", str(path))
+
+
+def write_files_atomic(files: Mapping[Path, str | bytes]) -> None:
+    """Write several files atomically, all or none: each to a temporary file beside its
+    target, flushed and fsynced; only when every one is written are they renamed onto
+    their targets (with SIGINT and SIGTERM held back during the renames).
+
+    On any failure or interrupt every temporary file is removed and every target is left
+    as it was (a file that was there is byte-identical). A target that is a symbolic link
+    is written through: the file it points to is replaced and the link stays. A target
+    that exists and is not a regular file (a directory, a device node, a FIFO) is refused
+    with :class:`NotARegularFileError` before anything is written. Other ``OSError`` (a full
+    disk, ``EFBIG``, a read-only directory) are raised naming the target.
+
+    Parameters
+    ----------
+    files : target path -> contents (``str`` written as UTF-8, ``bytes`` as they are).
+    """
+    items = [(Path(path), write_target(Path(path)), data) for path, data in files.items()]
+    staged: list[tuple[str, Path]] = []
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        for path, target, data in items:
+            try:
+                fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+            except OSError as exc:
+                raise _named(exc, path) from None
+            staged.append((tmp, target))
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file ordinary permissions
+            except OSError as exc:
+                raise _named(exc, path) from None
+        with _signals_held():
+            for i, (tmp, target) in enumerate(staged):
+                try:
+                    os.replace(tmp, target)
+                except OSError as exc:
+                    raise _named(exc, items[i][0]) from None
+            staged.clear()
+        for directory in {target.parent for _, target, _ in items}:
+            _fsync_directory(directory)
+    finally:
+        for tmp, _ in staged:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    """Write one file atomically (:func:`write_files_atomic`): a temporary file beside it,
+    fsynced, then renamed; refuses a target that is not a regular file, writes through a
+    symbolic link, and on any failure leaves the earlier file intact and no temporary file."""
+    write_files_atomic({Path(path): data})
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM held back (delivered on exit) while inside, in the main thread."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    try:
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    except (AttributeError, OSError, ValueError):  # no pthread_sigmask on this platform
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _fsync_directory(directory: Path) -> None:
+    """Make the renames in ``directory`` durable (where the platform lets a directory be fsynced)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def dumps(obj: Any) -> str:

@@ -1,7 +1,10 @@
 """Rerun recordings of the multibody caliper: posed part meshes, contacts, signals.
 
 A :class:`RerunRecorder` writes one Rerun 0.41 recording, headless to an ``.rrd``
-file or live to a spawned viewer. The 3-D scene draws every part with its mesh
+file or live to a spawned viewer. The file is encoded in memory (``rr.binary_stream``)
+and written when the recorder closes, atomically (a temporary file beside it, then a
+rename): a failed or interrupted run leaves no file, and an earlier recording at the
+path intact. Every wait on Rerun is bounded (:data:`FLUSH_TIMEOUT_S`). The 3-D scene draws every part with its mesh
 from :func:`ewb_mj.model.meshes.part_meshes` and poses it per frame on the ``sim_time``
 timeline; the signals are time series under ``signals/<name>``; a blueprint lays
 out the 3-D view beside grouped plots.
@@ -48,9 +51,6 @@ logging at every control step stays cheap; a 1 s run at 500 Hz poses and
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import sys
 import warnings
 from pathlib import Path
 from types import TracebackType
@@ -61,6 +61,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 import trimesh
 
+from ewb_mj.files import write_atomic
 from ewb_mj.model.geometry import (
     PART_COLOURS,
     RAMP_HALF_LENGTH_M,
@@ -70,6 +71,7 @@ from ewb_mj.model.geometry import (
 )
 from ewb_mj.model.meshes import part_meshes
 from ewb_mj.model.params import BrakeParameters
+from ewb_mj.viz.viewer import viewer_available, viewer_executable
 
 __all__ = [
     "RerunRecorder",
@@ -129,6 +131,9 @@ SIGNAL_GROUPS: dict[str, tuple[str, ...]] = {
     "mu and diagnosis flag [-]": ("mu", "diagnosis_flag"),
 }
 
+#: The longest wait on Rerun's encoder (and a spawned viewer) at a flush, s.
+FLUSH_TIMEOUT_S = 10.0
+
 _SCALAR_FLUSH_SAMPLES = 2048  # buffered samples per signal before they are sent as one column chunk
 
 
@@ -152,19 +157,6 @@ def _flat_mesh(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray, np.ndarra
     vertices = tri.reshape(-1, 3).astype(np.float32)
     triangles = np.arange(len(vertices), dtype=np.uint32).reshape(-1, 3)
     return vertices, triangles, np.repeat(normals, 3, axis=0).astype(np.float32)
-
-
-def viewer_available() -> bool:
-    """Whether a viewer window can open here (on Linux: an X11 or Wayland display is set)."""
-    if sys.platform.startswith("linux"):
-        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    return True
-
-
-def viewer_executable() -> str | None:
-    """The ``rerun`` viewer launcher next to this Python (a virtualenv need not be on PATH)."""
-    beside = Path(sys.executable).with_name("rerun")
-    return str(beside) if beside.exists() else shutil.which("rerun")
 
 
 def released_positions(model: mujoco.MjModel) -> np.ndarray:
@@ -274,9 +266,13 @@ class RerunRecorder:
         if self.spawned:
             rr.spawn(connect=False, executable_path=viewer_executable(), recording=self.rec)
             sinks.append(rr.GrpcSink())
+        # The file is encoded in memory and written by this thread at close (write_atomic):
+        # Rerun's own FileSink writes from a thread of its own, and a failing disk there
+        # (EFBIG, ENOSPC) left a partial file and could block flush/disconnect for ever.
+        self._stream: rr.BinaryStream | None = None
         if self.path is not None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(rr.FileSink(str(self.path)))
+            self._stream = rr.binary_stream(self.rec)
+            sinks.append(self._stream)
         self.rec.set_sinks(*sinks, default_blueprint=blueprint)
 
     # --- set-up ---------------------------------------------------------------------------
@@ -505,31 +501,75 @@ class RerunRecorder:
         self._buffers[name] = ([], [])
 
     def flush(self) -> None:
-        """Send the buffered frames and signals and flush the stream."""
+        """Send the buffered frames and signals and flush the stream (at most
+        :data:`FLUSH_TIMEOUT_S`; a spawned viewer that went away is a warning only)."""
         self._send_frames()
         for name in list(self._buffers):
             self._send(name)
         try:
-            self.rec.flush(timeout_sec=10.0)
-        except RuntimeError as exc:  # the spawned viewer went away; the file sink is still written
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        except RuntimeError as exc:  # the spawned viewer went away; the file is still encoded
             if not self.spawned:
-                raise
+                raise TimeoutError(f"Rerun recording: the encoder did not finish ({exc})") from None
             warnings.warn(f"Rerun viewer: {exc}", stacklevel=2)
 
+    def finish(self) -> bytes | None:
+        """Flush everything, close the sinks and return the encoded ``.rrd`` (``None`` without a path).
+
+        Nothing is written; :meth:`close` writes the bytes to :attr:`path`. Every wait on
+        Rerun is bounded by :data:`FLUSH_TIMEOUT_S` (:class:`TimeoutError` beyond it).
+        """
+        if self._closed:
+            raise RuntimeError("RerunRecorder: already closed")
+        try:
+            self.flush()
+            data = None
+            if self._stream is not None:
+                try:
+                    data = self._stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S)
+                except RuntimeError as exc:
+                    if not self.spawned:
+                        raise TimeoutError(f"Rerun recording: the encoder did not finish ({exc})") from None
+                    data = self._stream.read(flush=False)  # the viewer failed; the file's bytes are there
+        finally:
+            self._closed = True
+            self.rec.disconnect()
+        if data is None and self._stream is not None:
+            raise RuntimeError("Rerun recording: the encoder returned no bytes")
+        return data
+
     def close(self) -> None:
-        """Flush everything and close the sinks (the ``.rrd`` file is complete afterwards)."""
+        """Flush everything, close the sinks and write the ``.rrd`` file, atomically
+        (:func:`ewb_mj.files.write_atomic`: the file at :attr:`path` is the complete
+        recording or, on any failure, what was there before)."""
         if self._closed:
             return
-        self.flush()
-        self.rec.disconnect()
+        data = self.finish()
+        if self.path is not None and data is not None:
+            write_atomic(self.path, data)
+
+    def abort(self) -> None:
+        """Drop the recording: close the sinks, write nothing (an earlier file at :attr:`path` stays)."""
+        if self._closed:
+            return
         self._closed = True
+        try:
+            self.rec.disconnect()
+            if self._stream is not None:
+                self._stream.read(flush=False)  # drained, so that Rerun does not warn about dropped bytes
+        except Exception:  # noqa: BLE001 - dropping; the caller's own error is the one to report
+            pass
+        self._stream = None
 
     def __enter__(self) -> RerunRecorder:
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
-        self.close()
+        if exc_type is None:
+            self.close()
+        else:  # a failed or interrupted run leaves no recording (and an earlier one intact)
+            self.abort()
 
 
 class RunRecording:

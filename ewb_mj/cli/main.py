@@ -101,7 +101,10 @@ def main(argv: list[str] | None = None) -> int:
     from ewb_mj.plants.divergence import SimulationDiverged
 
     if getattr(args, "uses_mujoco", True):
+        from ewb_mj import tolerate_kernel_cache_errors
         from ewb_mj.plants.multibody import quiet_warnings
+
+        tolerate_kernel_cache_errors()  # a full disk must not fail a run through numba's cache
 
         warnings = quiet_warnings()
     else:  # no MuJoCo in this command: do not pay for importing it
@@ -130,6 +133,10 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
+    except OSError as exc:  # a full disk, a read-only target, a file that cannot be read
+        where = f"{exc.filename}: " if exc.filename else ""
+        sys.stderr.write(f"ewb-mj {args.command}: error: {where}{exc.strerror or exc}\n")
+        return 2
 
 
 if __name__ == "__main__":

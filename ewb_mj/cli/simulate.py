@@ -26,7 +26,6 @@ import argparse
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -44,8 +43,8 @@ from ewb_mj.cli.common import (
     plant_option,
     prepare_out_dir,
     scenario_option,
-    write_atomic,
 )
+from ewb_mj.files import write_files_atomic
 from ewb_mj.loop.scenarios import (
     DIRECTIONS,
     PLANT_KINDS,
@@ -149,7 +148,7 @@ def check_arguments(args: argparse.Namespace, force_range_n: float, supply_volta
     if getattr(args, "spawn", False):
         if args.plant != "mujoco":
             raise UsageError("--spawn: needs --plant multibody (the recording draws the multibody model)")
-        from ewb_mj.viz.recorder import viewer_available
+        from ewb_mj.viz.viewer import viewer_available
 
         if args.rerun is None and not viewer_available():
             raise UsageError("--spawn: no display for a Rerun viewer here; give --rerun FILE.rrd to save instead")
@@ -160,6 +159,8 @@ def check_arguments(args: argparse.Namespace, force_range_n: float, supply_volta
             raise UsageError("--rerun: needs --plant multibody (the recording draws the multibody model)")
         if args.rerun.suffix != ".rrd":
             raise UsageError(f"--rerun: the recording must end in .rrd, got {args.rerun}")
+        if args.rerun.exists() and not args.rerun.is_file():
+            raise UsageError(f"--rerun {args.rerun}: exists and is not a regular file")
         parent = args.rerun.parent if str(args.rerun.parent) else Path(".")
         if not parent.is_dir() or not os.access(parent, os.W_OK):
             raise UsageError(f"--rerun: {parent} is not a writable directory")
@@ -344,7 +345,7 @@ def run(args: argparse.Namespace) -> int:
             bar.refresh()
 
     recorder = None
-    rrd_tmp = None
+    rrd_bytes = None
     recording = None
     diverged = None
     try:
@@ -352,13 +353,9 @@ def run(args: argparse.Namespace) -> int:
             from ewb_mj.plants.multibody import compile_model
             from ewb_mj.viz.recorder import RerunRecorder, RunRecording
 
-            if args.rerun is not None:
-                fd, rrd_tmp = tempfile.mkstemp(dir=args.rerun.parent if str(args.rerun.parent) else ".",
-                                               prefix=f".{args.rerun.name}.", suffix=".tmp.rrd")
-                os.close(fd)
-            recorder = RerunRecorder(Path(rrd_tmp) if rrd_tmp else None, params,
-                                     compile_model(params, model_path=args.model), exaggeration=args.exaggeration,
-                                     spawn=args.spawn, scalar_rate_hz=1000.0)
+            # The recording is encoded in memory and written last, atomically, with the series.
+            recorder = RerunRecorder(args.rerun, params, compile_model(params, model_path=args.model),
+                                     exaggeration=args.exaggeration, spawn=args.spawn, scalar_rate_hz=1000.0)
             recorder.log_static()
             recording = RunRecording(recorder)
         try:
@@ -370,16 +367,11 @@ def run(args: argparse.Namespace) -> int:
                 raise
             diverged, output = exc, exc.partial_output
         if recorder is not None:
-            recorder.close()
+            rrd_bytes = recorder.finish()
             recorder = None
     except BaseException:
         if recorder is not None:
-            try:
-                recorder.close()
-            except Exception:  # noqa: BLE001 - the run's own error is the one to report
-                pass
-        if rrd_tmp is not None and os.path.exists(rrd_tmp):
-            os.unlink(rrd_tmp)
+            recorder.abort()
         raise
     finally:
         if bar is not None:
@@ -389,15 +381,12 @@ def run(args: argparse.Namespace) -> int:
         output.summary["demand_file"] = str(args.demand_file)
     if args.model is not None:
         output.summary["model_file"] = str(args.model)
+    files = {out_dir / name: text for name, text in output.files.items()}
+    files[out_dir / "summary.json"] = dumps(output.summary) + "\n"
+    if rrd_bytes is not None:
+        files[args.rerun] = rrd_bytes
+    write_files_atomic(files)  # all or none: a failure leaves every earlier file as it was
     _remove_stale(out_dir, output.files)
-    for name, text in output.files.items():
-        write_atomic(out_dir / name, text)
-    write_atomic(out_dir / "summary.json", dumps(output.summary) + "\n")
-    if rrd_tmp is not None:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(rrd_tmp, 0o666 & ~umask)  # mkstemp creates 0600
-        os.replace(rrd_tmp, args.rerun)
     if diverged is not None:
         cause = beyond_envelope(params, scenario)
         what = f"{cause}; {diverged.what} at t = {diverged.time_s:.4f} s" if cause else str(diverged)

@@ -39,10 +39,9 @@ def _record_representative(params, path: Path) -> str:
 
     scenario = build_scenario("step", params, mu=0.4)
     plant = make_plant("mujoco", params, scenario, seed=1)
-    recorder = RerunRecorder(path, params, plant.model)
-    recorder.log_static()
-    run_closed_loop(plant, make_controller("state-feedback", params), scenario, recorder=RunRecording(recorder))
-    recorder.close()
+    with RerunRecorder(path, params, plant.model) as recorder:  # written at the end, atomically
+        recorder.log_static()
+        run_closed_loop(plant, make_controller("state-feedback", params), scenario, recorder=RunRecording(recorder))
     return path.name
 
 

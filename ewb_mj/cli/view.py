@@ -48,7 +48,7 @@ def run_view(args: argparse.Namespace) -> int:
     if args.dry_run:
         print(shlex.join(cmd))
         return 0
-    from ewb_mj.viz.recorder import viewer_available
+    from ewb_mj.viz.viewer import viewer_available
 
     if not viewer_available():
         raise UsageError(f"no display for the Rerun viewer here (DISPLAY and WAYLAND_DISPLAY are unset): open "
