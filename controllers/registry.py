@@ -30,6 +30,8 @@ from collections.abc import Callable
 from pathlib import Path
 from types import MappingProxyType
 
+from ewb_mj.files import InputError
+
 __all__ = ["BUILTIN", "ENTRY_POINT_GROUP", "ControllerSpecError", "controller_names", "is_builtin", "load_factory",
            "make_controller", "source_digest"]
 
@@ -46,7 +48,7 @@ BUILTIN = MappingProxyType({
 ENTRY_POINT_GROUP = "ewb_mj.controllers"
 
 
-class ControllerSpecError(ValueError):
+class ControllerSpecError(InputError):
     """A ``--controller`` spec that does not give a controller (one line, naming the spec)."""
 
 

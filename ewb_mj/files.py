@@ -15,7 +15,8 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["read_user_text", "write_atomic", "write_files_atomic", "write_target", "NotARegularFileError", "dumps"]
+__all__ = ["InputError", "read_user_text", "write_atomic", "write_files_atomic", "write_target",
+           "NotARegularFileError", "dumps"]
 
 
 def read_user_text(path: Path, what: str, error: type[Exception] = ValueError) -> str:
@@ -38,6 +39,12 @@ def read_user_text(path: Path, what: str, error: type[Exception] = ValueError) -
         raise error(f"{path}: not a text (UTF-8) file") from None
     except OSError as exc:
         raise error(f"{path}: cannot read ({exc.strerror})") from None
+
+
+class InputError(ValueError):
+    """Bad input from the user (an option, a parameter, a file's contents): the message
+    names the source and the problem. The command line reports it as one line, exit
+    code 2; a :class:`ValueError` that is not an :class:`InputError` is a bug there."""
 
 
 class NotARegularFileError(OSError):

@@ -86,17 +86,37 @@ def test_unwritable_out_dir_is_one_line_exit_2_in_a_real_process(tmp_path):
     assert len(lines) == 1 and "output directory" in lines[0] and "Traceback" not in result.stderr
 
 
-def test_failed_run_leaves_no_half_written_file(tmp_path, monkeypatch):
+def test_failed_run_leaves_no_half_written_file(tmp_path, monkeypatch, capsys):
+    # An unexpected exception inside a run is a bug: its traceback, a line asking for a
+    # report, exit code 70; and nothing is written.
+    from ewb_mj.cli.main import BUG_EXIT_CODE
     from ewb_mj.loop import runner
 
     def boom(*args, **kwargs):
-        raise RuntimeError("simulation diverged")
+        raise RuntimeError("an unexpected failure")
 
     monkeypatch.setattr(runner, "run_closed_loop", boom)  # simulate imports it when it runs
     out = tmp_path / "run"
-    with pytest.raises(RuntimeError):
-        main(["simulate", "--scenario", "step", "--plant", "reduced", "--out", str(out), "--no-progress"])
+    assert main(["simulate", "--scenario", "step", "--plant", "reduced", "--out", str(out), "--no-progress"]) \
+        == BUG_EXIT_CODE == 70
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "RuntimeError: an unexpected failure" in err
+    assert err.strip().splitlines()[-1].endswith("please report it with the command line and the traceback above")
     assert not out.exists() or list(out.iterdir()) == []
+
+
+def test_a_value_error_from_inside_the_library_is_a_bug_not_bad_input(tmp_path, monkeypatch, capsys):
+    # Only the library's InputError (bad input) is one line, exit 2; any other ValueError is a bug.
+    from ewb_mj.loop import runner
+
+    def boom(*args, **kwargs):
+        raise ValueError("operands could not be broadcast together")
+
+    monkeypatch.setattr(runner, "run_closed_loop", boom)
+    assert main(["simulate", "--scenario", "step", "--plant", "reduced", "--out", str(tmp_path / "r"),
+                 "--no-progress"]) == 70
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "ValueError: operands could not be broadcast" in err and "a bug" in err
 
 
 def test_figures_draws_a_png(tmp_path, capsys):

@@ -6,7 +6,9 @@ import argparse
 from pathlib import Path
 
 from ewb_mj.cli.common import add_params_options, params_from_args, prepare_out_dir
-from ewb_mj.model.mjcf import REPO_ROOT, write_model_files
+
+#: The repository root (as :data:`ewb_mj.model.mjcf.REPO_ROOT`; not imported from there, which loads MuJoCo).
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,6 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ewb_mj.model.mjcf import write_model_files
+
     params = params_from_args(args)
     root = prepare_out_dir(args.root)
     for path in write_model_files(params, root):

@@ -11,14 +11,14 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from ewb_mj.files import dumps, read_user_text, write_atomic  # noqa: F401 - dumps, write_atomic: the commands take them from here
+from ewb_mj.files import InputError, dumps, read_user_text, write_atomic  # noqa: F401 - dumps, write_atomic: the commands take them from here
 from ewb_mj.model.params import BrakeParameters, nominal_parameters
 
 __all__ = ["UsageError", "add_params_options", "params_from_args", "read_params_file", "finite_float", "write_atomic",
            "prepare_out_dir", "check_controller"]
 
 
-class UsageError(Exception):
+class UsageError(InputError):
     """Bad input from the user: reported as one line, exit code 2."""
 
 
@@ -157,7 +157,7 @@ def _coerce(name: str, value: Any, source: str, *, strict: bool = False) -> Any:
 def _validated(changes: dict[str, Any], source: str) -> BrakeParameters:
     try:
         return nominal_parameters().replace(**changes)
-    except ValueError as exc:
+    except InputError as exc:
         raise UsageError(f"{source}: {exc}") from None
 
 

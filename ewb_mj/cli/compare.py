@@ -16,6 +16,7 @@ from ewb_mj.cli.common import (
     prepare_out_dir,
     write_atomic,
 )
+from ewb_mj.files import InputError
 
 __all__ = ["register", "run"]
 
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     check_controller("--controller", args.controller)
     try:
         given = parse_column_map(args.columns)
-    except ValueError as exc:
+    except InputError as exc:
         raise UsageError(str(exc)) from None
     columns = {"t": ROLES["t"][0], "demand": ROLES["demand"][0], **given}
     if args.columns is None:
@@ -76,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--columns: name at least one measured channel to compare (force=, current= or angle=)")
     try:
         data = read_columns_csv(args.measured, columns, params.force_sensor_range_n, "measurement")
-    except ValueError as exc:
+    except InputError as exc:
         raise UsageError(f"--measured {exc}") from None
     if data["t"][-1] <= 0:
         raise UsageError(f"--measured {args.measured}: the times span 0 s; nothing to replay")

@@ -1,12 +1,14 @@
 """The ``ewb-mj`` command line.
 
-Each subcommand lives in :mod:`ewb_mj.commands` and registers itself through
-``register(subparsers)``. Bad input prints one line on stderr naming the
-problem and exits with code 2 (no traceback, nothing written). A diverged
-multibody simulation exits with code 3. SIGINT and SIGTERM stop a command
-cleanly: they raise an exception in the main thread, so every atomic write in
-progress removes its temporary file; the exit code is 128 + the signal number
-(130, 143).
+Each subcommand lives in :mod:`ewb_mj.cli` and registers itself through
+``register(subparsers)``. :func:`main` is the one error boundary: bad input, an
+operating-system error on reading or writing (a full disk, a read-only target) or an
+absurd input's resource limit prints one line on stderr naming the problem and exits
+with code 2 (no traceback, nothing half-written: every write is atomic). A diverged
+multibody simulation exits with code 3. SIGINT and SIGTERM stop a command cleanly:
+they raise an exception in the main thread, so every atomic write in progress removes
+its temporary file; the exit code is 128 + the signal number (130, 143). Any other
+exception is a bug: its traceback and a line asking for a report, exit code 70.
 """
 
 from __future__ import annotations
@@ -17,11 +19,13 @@ import importlib
 import os
 import signal
 import sys
+import traceback
 from collections.abc import Iterator
 
 from ewb_mj.cli.common import UsageError
+from ewb_mj.files import InputError
 
-__all__ = ["main", "COMMAND_MODULES", "Interrupted", "interrupt_signals"]
+__all__ = ["main", "COMMAND_MODULES", "Interrupted", "interrupt_signals", "one_line", "BUG_EXIT_CODE"]
 
 #: Subcommand modules, in the order ``ewb-mj --help`` lists them.
 COMMAND_MODULES = (
@@ -95,37 +99,75 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+#: Exit code of a genuine bug (an exception no one expected): BSD's EX_SOFTWARE.
+BUG_EXIT_CODE = 70
+#: The longest error message printed, characters (a 10 MB value is not echoed back).
+MESSAGE_LIMIT = 500
+
+
+def one_line(text: object) -> str:
+    """``text`` as one line of at most :data:`MESSAGE_LIMIT` characters (newlines become spaces)."""
+    line = " ".join(str(text).split())
+    return line if len(line) <= MESSAGE_LIMIT else line[:MESSAGE_LIMIT - 5] + " [...]"
+
+
+def _expected_failure(exc: BaseException) -> tuple[int, str] | None:
+    """(exit code, message) of an expected failure, None for a bug.
+
+    Expected: bad input (:class:`UsageError`, a parameter set that does not validate), a
+    diverged simulation, an operating-system error on reading or writing (a full disk,
+    ``EFBIG`` under ``ulimit -f``, a read-only or missing target, a permission), and the
+    resource limits an absurd input runs into (``MemoryError``, ``OverflowError``).
+    """
     from ewb_mj.plants.divergence import SimulationDiverged
 
-    if getattr(args, "uses_mujoco", True):
-        from ewb_mj import tolerate_kernel_cache_errors
-        from ewb_mj.plants.multibody import quiet_warnings
+    if isinstance(exc, (UsageError, InputError)):
+        return 2, str(exc)
+    if isinstance(exc, SimulationDiverged):
+        return 3, str(exc)
+    if isinstance(exc, OSError):
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        return 2, f"{exc.filename}: {reason}" if exc.filename else reason
+    if isinstance(exc, MemoryError):
+        return 2, "out of memory: the run is too large for this machine (fewer cases, a shorter duration)"
+    if isinstance(exc, OverflowError):
+        return 2, f"a number out of range ({exc}); check the parameters and options for absurd values"
+    return None
 
-        tolerate_kernel_cache_errors()  # a full disk must not fail a run through numba's cache
 
-        warnings = quiet_warnings()
-    else:  # no MuJoCo in this command: do not pay for importing it
-        warnings = contextlib.nullcontext()
+def main(argv: list[str] | None = None) -> int:
+    """Run one ``ewb-mj`` command; return its exit code.
+
+    The one error boundary of the command line: an expected failure (see
+    :func:`_expected_failure`) is one line on stderr and exit code 2 (3 for a
+    diverged simulation); SIGINT / SIGTERM end the command with 130 / 143; a closed
+    stdout pipe ends it quietly with 0. Anything else is a bug: its traceback, a line
+    asking for a report, and exit code :data:`BUG_EXIT_CODE`.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    command = f"ewb-mj {args.command}"
     try:
-        with interrupt_signals(), warnings:
-            code = int(args.func(args) or 0)
-            sys.stdout.flush()  # a closed pipe shows here, inside the handlers
-            return code
-    except UsageError as exc:
-        sys.stderr.write(f"ewb-mj {args.command}: error: {exc}\n")
-        return 2
-    except SimulationDiverged as exc:
-        sys.stderr.write(f"ewb-mj {args.command}: error: {exc}\n")
-        return 3
-    except ValueError as exc:
-        sys.stderr.write(f"ewb-mj {args.command}: error: {exc}\n")
-        return 2
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # beyond ulimit -f: EFBIG (an OSError), not a kill
+    except (AttributeError, ValueError, OSError):  # no SIGXFSZ here, or not the main thread
+        pass
+    try:
+        with interrupt_signals():
+            if getattr(args, "uses_mujoco", True):
+                from ewb_mj import tolerate_kernel_cache_errors
+                from ewb_mj.plants.multibody import quiet_warnings
+
+                tolerate_kernel_cache_errors()  # a full disk must not fail a run through numba's cache
+                warnings = quiet_warnings()
+            else:  # no MuJoCo in this command: do not pay for importing it
+                warnings = contextlib.nullcontext()
+            with warnings:
+                code = int(args.func(args) or 0)
+                sys.stdout.flush()  # a closed pipe shows here, inside the handlers
+                return code
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", signal.SIGINT)
-        sys.stderr.write(f"ewb-mj {args.command}: interrupted ({signal.Signals(signum).name})\n")
+        sys.stderr.write(f"{command}: interrupted ({signal.Signals(signum).name})\n")
         return 128 + int(signum)
     except BrokenPipeError:
         # The reader went away (``ewb-mj params | head``): nothing left to say, and the
@@ -133,10 +175,16 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
-    except OSError as exc:  # a full disk, a read-only target, a file that cannot be read
-        where = f"{exc.filename}: " if exc.filename else ""
-        sys.stderr.write(f"ewb-mj {args.command}: error: {where}{exc.strerror or exc}\n")
-        return 2
+    except Exception as exc:  # noqa: BLE001 - the boundary: expected failures are one line, bugs are reported
+        expected = _expected_failure(exc)
+        if expected is not None:
+            code, message = expected
+            sys.stderr.write(f"{command}: error: {one_line(message)}\n")
+            return code
+        traceback.print_exc()
+        sys.stderr.write(f"{command}: internal error ({type(exc).__name__}): this is a bug in ewb-mj; please "
+                         f"report it with the command line and the traceback above\n")
+        return BUG_EXIT_CODE
 
 
 if __name__ == "__main__":

@@ -44,7 +44,7 @@ from ewb_mj.cli.common import (
     prepare_out_dir,
     scenario_option,
 )
-from ewb_mj.files import write_files_atomic
+from ewb_mj.files import InputError, write_files_atomic
 from ewb_mj.loop.scenarios import (
     DIRECTIONS,
     PLANT_KINDS,
@@ -290,7 +290,7 @@ def _prepare(args: argparse.Namespace):
         scenario = build_scenario(args.scenario, params, mu=args.mu, direction=args.direction,
                                   demand_n=args.demand, duration_s=args.duration, fail_safe=args.fail_safe,
                                   load_torque_nm=getattr(args, "load_torque", None))
-    except ValueError as exc:
+    except InputError as exc:
         raise UsageError(str(exc)) from None
     if args.demand_columns is not None and args.demand_file is None:
         raise UsageError("--demand-columns: needs --demand-file")
@@ -301,7 +301,7 @@ def _prepare(args: argparse.Namespace):
             if unused:
                 raise UsageError(f"--demand-columns: only t and demand apply to a demand file, not {', '.join(unused)}")
             profile = read_demand_csv(args.demand_file, params.force_sensor_range_n, mapping)
-        except ValueError as exc:
+        except InputError as exc:
             message = str(exc)
             raise UsageError(message if message.startswith("--demand-columns") else f"--demand-file {message}") \
                 from None
@@ -321,7 +321,7 @@ def _prepare(args: argparse.Namespace):
         raise UsageError(f"--controller {args.controller}: cannot be designed for this parameter set ({exc})") from None
     try:
         plant = make_plant(args.plant, params, scenario, seed=args.seed, model_path=args.model)
-    except ValueError as exc:
+    except InputError as exc:
         source = f"--model {exc}" if args.model is not None and str(args.model) in str(exc) else str(exc)
         raise UsageError(source) from None
     return params, scenario, controller, plant

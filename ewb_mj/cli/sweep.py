@@ -25,6 +25,7 @@ from ewb_mj.cli.common import (
     prepare_out_dir,
     scenario_option,
 )
+from ewb_mj.files import InputError
 from ewb_mj.studies.sweep import (
     BACKENDS,
     DEFAULT_MAX_CASES,
@@ -100,7 +101,7 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
         if cases > args.max_cases:
             raise UsageError(f"the grid has {cases} cases, more than --max-cases {args.max_cases}")
         validate(spec)
-    except ValueError as exc:
+    except InputError as exc:
         raise UsageError(str(exc)) from None
     return spec
 

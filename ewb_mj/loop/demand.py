@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ewb_mj.files import read_user_text
+from ewb_mj.files import InputError, read_user_text
 from ewb_mj.loop.scenarios import Profile, Scenario
 
 __all__ = ["DemandFileError", "read_demand_csv", "read_columns_csv", "parse_column_map", "with_demand", "HEADER",
@@ -39,7 +39,7 @@ HEADER = ("t_s", "demand_n")
 MAX_ROWS = 1_000_000
 
 
-class DemandFileError(ValueError):
+class DemandFileError(InputError):
     """A demand file that cannot be used; the message names the file, line and field."""
 
 

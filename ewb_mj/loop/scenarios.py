@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ewb_mj.files import InputError
 from ewb_mj.model.params import BrakeParameters
 
 __all__ = ["Profile", "Fault", "Scenario", "SCENARIO_NAMES", "DEPRECATED_SCENARIO_NAMES", "PLANT_KINDS",
@@ -316,15 +317,15 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
     """
     name = DEPRECATED_SCENARIO_NAMES.get(name, name)
     if name not in SCENARIO_NAMES:
-        raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)}")
+        raise InputError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)}")
     if direction not in DIRECTIONS:
-        raise ValueError(f"direction: must be forward or backward, got {direction!r}")
+        raise InputError(f"direction: must be forward or backward, got {direction!r}")
     if not (math.isfinite(mu) and 0.0 <= mu <= 1.5):
-        raise ValueError(f"mu: must be in [0, 1.5], got {mu}")
+        raise InputError(f"mu: must be in [0, 1.5], got {mu}")
     if demand_n is not None and not (math.isfinite(demand_n) and 0.0 <= demand_n <= params.force_sensor_range_n):
-        raise ValueError(f"demand: must be in [0, {params.force_sensor_range_n:g}] N, got {demand_n}")
+        raise InputError(f"demand: must be in [0, {params.force_sensor_range_n:g}] N, got {demand_n}")
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"duration: must be > 0 s, got {duration_s}")
+        raise InputError(f"duration: must be > 0 s, got {duration_s}")
     sign = 1.0 if direction == "forward" else -1.0
     bench = Profile.constant(sign * params.bench_disc_speed_rad_s)
     const_mu = Profile.constant(mu)
@@ -423,7 +424,7 @@ def _standstill_scenario(name: str, params: BrakeParameters, mu: float, directio
     """The standstill scenarios (see :func:`build_scenario`)."""
     sign = 1.0 if direction == "forward" else -1.0
     if load_torque_nm is not None and not (math.isfinite(load_torque_nm) and abs(load_torque_nm) <= 1e5):
-        raise ValueError(f"load torque: must be in [-1e5, 1e5] N m, got {load_torque_nm}")
+        raise InputError(f"load torque: must be in [-1e5, 1e5] N m, got {load_torque_nm}")
     if name == "stop-and-hold":
         force = demand_n if demand_n is not None else 25e3
         stop_s = _stop_duration_s(params, mu, force)

@@ -17,7 +17,9 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-__all__ = ["BrakeParameters", "nominal_parameters", "CALIPER_LAWS", "SCREW_MODELS"]
+from ewb_mj.files import InputError
+
+__all__ = ["BrakeParameters", "ParameterError", "nominal_parameters", "CALIPER_LAWS", "SCREW_MODELS"]
 
 #: Caliper spring laws the multibody model can use.
 CALIPER_LAWS = ("linear", "nonlinear")
@@ -36,6 +38,10 @@ def caliper_spring_force_n(deflection_m, nonlinear, stiffness_n_per_m, k1_n_per_
     return stiffness_n_per_m * deflection_m
 
 
+class ParameterError(InputError):
+    """A parameter set that does not validate: the message names the field and the problem."""
+
+
 def _f(default: float, doc: str, *, positive: bool = True, nonneg: bool = False) -> Any:
     return field(default=default, metadata={"doc": doc, "positive": positive, "nonneg": nonneg})
 
@@ -46,7 +52,7 @@ class BrakeParameters:
 
     The instance validates itself on construction: a NaN, an infinity, a negative
     or zero value where physics forbids it, or a wedge angle outside (0, 45) deg
-    raises :class:`ValueError` naming the field.
+    raises :class:`ParameterError` (a :class:`ValueError`) naming the field and its range.
 
     Use :meth:`replace` to derive a variant, e.g.
     ``nominal_parameters().replace(wedge_angle_rad=math.radians(18))``.
@@ -116,32 +122,32 @@ class BrakeParameters:
             if f.name in ("caliper_stiffness_law", "screw_model"):
                 allowed = CALIPER_LAWS if f.name == "caliper_stiffness_law" else SCREW_MODELS
                 if value not in allowed:
-                    raise ValueError(f"{f.name}: must be one of {', '.join(allowed)}, got {value!r}")
+                    raise ParameterError(f"{f.name}: must be one of {', '.join(allowed)}, got {value!r}")
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"{f.name}: must be a number, got {value!r}")
+                raise ParameterError(f"{f.name}: must be a number, got {value!r}")
             if f.type in ("int",) and not float(value).is_integer():
-                raise ValueError(f"{f.name}: must be an integer, got {value!r}")
+                raise ParameterError(f"{f.name}: must be an integer, got {value!r}")
             if not math.isfinite(value):
-                raise ValueError(f"{f.name}: must be finite, got {value!r}")
+                raise ParameterError(f"{f.name}: must be finite, got {value!r}")
             if f.metadata.get("nonneg"):
                 if value < 0:
-                    raise ValueError(f"{f.name}: must be >= 0, got {value!r}")
+                    raise ParameterError(f"{f.name}: must be >= 0, got {value!r}")
             elif f.metadata.get("positive") and value <= 0:
-                raise ValueError(f"{f.name}: must be > 0, got {value!r}")
+                raise ParameterError(f"{f.name}: must be > 0, got {value!r}")
         alpha_deg = math.degrees(self.wedge_angle_rad)
         if not 0.0 < alpha_deg < 45.0:
-            raise ValueError(f"wedge_angle_rad: must be in (0, 45) deg, got {alpha_deg:.6g} deg")
+            raise ParameterError(f"wedge_angle_rad: must be in (0, 45) deg, got {alpha_deg:.6g} deg")
         for name in ("screw_efficiency_driving", "screw_efficiency_backdriving"):
             if getattr(self, name) > 1.0:
-                raise ValueError(f"{name}: must be in (0, 1], got {getattr(self, name)!r}")
+                raise ParameterError(f"{name}: must be in (0, 1], got {getattr(self, name)!r}")
         if not 1.0 <= self.static_friction_ratio <= 2.0:
-            raise ValueError(f"static_friction_ratio: must be in [1, 2] (mu_s >= mu), "
+            raise ParameterError(f"static_friction_ratio: must be in [1, 2] (mu_s >= mu), "
                              f"got {self.static_friction_ratio!r}")
         if self.effective_radius_m >= self.disc_radius_m:
-            raise ValueError("effective_radius_m: must be smaller than disc_radius_m")
+            raise ParameterError("effective_radius_m: must be smaller than disc_radius_m")
         if self.timestep_s > 1e-3:
-            raise ValueError(f"timestep_s: must be <= 1e-3 s for the stiff drive, got {self.timestep_s!r}")
+            raise ParameterError(f"timestep_s: must be <= 1e-3 s for the stiff drive, got {self.timestep_s!r}")
 
     # --- derived quantities --------------------------------------------------------
     @property
@@ -184,7 +190,7 @@ class BrakeParameters:
         """Return a copy with some fields changed (validated)."""
         unknown = set(changes) - {f.name for f in fields(self)}
         if unknown:
-            raise ValueError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
+            raise ParameterError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:

@@ -33,6 +33,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ewb_mj.files import InputError
 from ewb_mj.model.mjcf import caliper_mjcf
 from ewb_mj.model.params import BrakeParameters
 from ewb_mj.plants.divergence import CHECK_INTERVAL_S, FORCE_LIMIT_FACTOR, PENETRATION_LIMIT_M, SimulationDiverged
@@ -68,7 +69,7 @@ _WARNING_HINTS = {
 }
 
 
-class ModelFileError(ValueError):
+class ModelFileError(InputError):
     """A user-supplied model file is missing or does not compile."""
 
 

@@ -19,6 +19,7 @@ import math
 import mujoco
 import numpy as np
 
+from ewb_mj.files import InputError
 from ewb_mj.model.params import BrakeParameters
 from ewb_mj.model.reduced import (
     approach_limit_force_n,
@@ -38,9 +39,9 @@ DIRECTIONS = ("forward", "backward")
 
 
 def direction_sign(direction: str) -> int:
-    """+1 for forward braking, -1 for backward; ValueError otherwise."""
+    """+1 for forward braking, -1 for backward; InputError otherwise."""
     if direction not in DIRECTIONS:
-        raise ValueError(f"direction: must be forward or backward, got {direction!r}")
+        raise InputError(f"direction: must be forward or backward, got {direction!r}")
     return 1 if direction == "forward" else -1
 
 
@@ -151,9 +152,9 @@ def solve_statics(p: BrakeParameters, mu: float, direction: str, clamp_force_n: 
     """
     sign = direction_sign(direction)
     if not (math.isfinite(mu) and 0.0 <= mu <= 1.5):
-        raise ValueError(f"mu: must be in [0, 1.5], got {mu}")
+        raise InputError(f"mu: must be in [0, 1.5], got {mu}")
     if not (math.isfinite(clamp_force_n) and 0.0 < clamp_force_n <= p.force_sensor_range_n):
-        raise ValueError(f"force: must be in (0, {p.force_sensor_range_n:g}] N, got {clamp_force_n}")
+        raise InputError(f"force: must be in (0, {p.force_sensor_range_n:g}] N, got {clamp_force_n}")
     if model_path is not None:
         compile_model(p, model_path=model_path)  # a missing or broken file fails first
     f_max = max_holdable_force_n(p, mu, direction)

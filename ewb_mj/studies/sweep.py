@@ -56,6 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ewb_mj.files import InputError
 from ewb_mj.loop.scenarios import DIRECTIONS, SCENARIO_NAMES, Scenario, build_scenario
 from ewb_mj.model.params import BrakeParameters, nominal_parameters
 from ewb_mj.studies.metrics import summarize
@@ -111,22 +112,22 @@ def parse_range(text: str, name: str = "range") -> tuple[float, ...]:
 
     Raises
     ------
-    ValueError : bad syntax, a non-finite value, or ``COUNT < 1``.
+    InputError : bad syntax, a non-finite value, or ``COUNT < 1``.
     """
     text = text.strip()
     if re.fullmatch(_NUMBER, text):
         value = float(text)
         if not math.isfinite(value):
-            raise ValueError(f"{name}: must be finite, got {text!r}")
+            raise InputError(f"{name}: must be finite, got {text!r}")
         return (value,)
     m = re.fullmatch(rf"({_NUMBER}):({_NUMBER}):([-+]?\d+)", text)
     if m is None:
-        raise ValueError(f"{name}: expected START:STOP:COUNT or a number, got {text!r}")
+        raise InputError(f"{name}: expected START:STOP:COUNT or a number, got {text!r}")
     start, stop, count = float(m.group(1)), float(m.group(2)), int(m.group(3))
     if count < 1:
-        raise ValueError(f"{name}: COUNT must be >= 1, got {count}")
+        raise InputError(f"{name}: COUNT must be >= 1, got {count}")
     if count > MAX_CASES_LIMIT:
-        raise ValueError(f"{name}: COUNT must be at most {MAX_CASES_LIMIT}, got {count}")
+        raise InputError(f"{name}: COUNT must be at most {MAX_CASES_LIMIT}, got {count}")
     if count == 1:
         return (start,)
     # Rounded to 12 significant digits: 0.6, not linspace's 0.6000000000000001.
@@ -138,30 +139,30 @@ def parse_set(items: Iterable[str]) -> tuple[tuple[str, tuple], ...]:
 
     Raises
     ------
-    ValueError : bad syntax, an unknown field, a stiffness field (use the stiffness
+    InputError : bad syntax, an unknown field, a stiffness field (use the stiffness
         scale), a field given twice, or a non-integer value for an integer field.
     """
     types = {f.name: f.type for f in fields(BrakeParameters)}
     out: dict[str, tuple] = {}
     for item in items:
         if "=" not in item:
-            raise ValueError(f"--set {item!r}: expected NAME=START:STOP:COUNT")
+            raise InputError(f"--set {item!r}: expected NAME=START:STOP:COUNT")
         name, text = (s.strip() for s in item.split("=", 1))
         if name not in types:
-            raise ValueError(f"--set: unknown parameter field {name!r}")
+            raise InputError(f"--set: unknown parameter field {name!r}")
         if name in STIFFNESS_FIELDS:
-            raise ValueError(f"--set {name}: swept by --stiffness-scale")
+            raise InputError(f"--set {name}: swept by --stiffness-scale")
         if name in out:
-            raise ValueError(f"--set {name}: given twice")
+            raise InputError(f"--set {name}: given twice")
         if types[name] == "str":
             values: tuple = tuple(v.strip() for v in text.split(","))
             if not all(values):
-                raise ValueError(f"--set {name}: expected VALUE[,VALUE...], got {text!r}")
+                raise InputError(f"--set {name}: expected VALUE[,VALUE...], got {text!r}")
         else:
             values = parse_range(text, f"--set {name}")
             if types[name] == "int":
                 if not all(float(v).is_integer() for v in values):
-                    raise ValueError(f"--set {name}: must be integers, got {text!r}")
+                    raise InputError(f"--set {name}: must be integers, got {text!r}")
                 values = tuple(int(v) for v in values)
         out[name] = values
     return tuple(out.items())
@@ -291,38 +292,38 @@ def plan_batches(spec: CampaignSpec, cases: Sequence[Case] | None = None) -> lis
 
 
 def validate(spec: CampaignSpec) -> None:
-    """Check a campaign before anything runs; ValueError naming the first problem."""
+    """Check a campaign before anything runs; InputError naming the first problem."""
     from ewb_mj.controllers import ControllerSpecError, load_factory
     from ewb_mj.controllers.registry import is_builtin
 
     if spec.scenario not in SCENARIO_NAMES:
-        raise ValueError(f"--scenario: unknown scenario {spec.scenario!r}; known: {', '.join(SCENARIO_NAMES)}")
+        raise InputError(f"--scenario: unknown scenario {spec.scenario!r}; known: {', '.join(SCENARIO_NAMES)}")
     try:
         load_factory(spec.controller)
         if not is_builtin(spec.controller):  # a user's factory that fails does so before anything is written
             make_controller_for(spec)
     except ControllerSpecError as exc:
-        raise ValueError(f"--controller: {exc}") from None
+        raise InputError(f"--controller: {exc}") from None
     if spec.plant not in PLANTS:
-        raise ValueError(f"--plant: must be one of {', '.join(PLANTS)}, got {spec.plant!r}")
+        raise InputError(f"--plant: must be one of {', '.join(PLANTS)}, got {spec.plant!r}")
     if not spec.directions or any(d not in DIRECTIONS for d in spec.directions):
-        raise ValueError(f"--direction: must be forward, backward or both, got {spec.directions!r}")
+        raise InputError(f"--direction: must be forward, backward or both, got {spec.directions!r}")
     if not spec.mu or any(not (0.0 <= m <= 1.5) for m in spec.mu):
-        raise ValueError(f"--mu: every value must be in [0, 1.5], got {list(spec.mu)}")
+        raise InputError(f"--mu: every value must be in [0, 1.5], got {list(spec.mu)}")
     if not spec.stiffness_scale or any(not s > 0 for s in spec.stiffness_scale):
-        raise ValueError(f"--stiffness-scale: every value must be > 0, got {list(spec.stiffness_scale)}")
+        raise InputError(f"--stiffness-scale: every value must be > 0, got {list(spec.stiffness_scale)}")
     if spec.duration_s is not None and not (1e-4 <= spec.duration_s <= 60):
-        raise ValueError(f"--duration: must be in [1e-4, 60] s (at least one control period), "
+        raise InputError(f"--duration: must be in [1e-4, 60] s (at least one control period), "
                          f"got {spec.duration_s:g}")
     if spec.batch_size < 1:
-        raise ValueError(f"--batch-size: must be >= 1, got {spec.batch_size}")
+        raise InputError(f"--batch-size: must be >= 1, got {spec.batch_size}")
     if spec.seed < 0:
-        raise ValueError(f"--seed: must be >= 0, got {spec.seed}")
+        raise InputError(f"--seed: must be >= 0, got {spec.seed}")
     base = spec.base()
     s = build_scenario(spec.scenario, base, direction=spec.directions[0], demand_n=spec.demand_n,
                        duration_s=spec.duration_s)
     if s.batch_mu is not None or len(set(s.mu.values)) > 1:
-        raise ValueError(f"--scenario {spec.scenario}: sets its own mu; sweep mu on a constant-mu scenario")
+        raise InputError(f"--scenario {spec.scenario}: sets its own mu; sweep mu on a constant-mu scenario")
     seen: set = set()
     for case in make_cases(spec):
         key = (case.stiffness_scale, case.sets)
@@ -331,8 +332,8 @@ def validate(spec: CampaignSpec) -> None:
         seen.add(key)
         try:
             case.params(base)
-        except ValueError as exc:
-            raise ValueError(f"case {case.case_id} ({_describe(case)}): {exc}") from None
+        except InputError as exc:
+            raise InputError(f"case {case.case_id} ({_describe(case)}): {exc}") from None
 
 
 def _describe(case: Case) -> str:
@@ -473,12 +474,12 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, *, backend: str = "local", w
     from tqdm import tqdm
 
     if backend not in BACKENDS:
-        raise ValueError(f"--backend: must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        raise InputError(f"--backend: must be one of {', '.join(BACKENDS)}, got {backend!r}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     columns = result_columns(spec)
     if metric not in columns:
-        raise ValueError(f"--metric: unknown column {metric!r}")
+        raise InputError(f"--metric: unknown column {metric!r}")
     _check_campaign_file(out_dir, spec)
     results = ResultsFile(out_dir / RESULTS_NAME, columns)
     cases = make_cases(spec)

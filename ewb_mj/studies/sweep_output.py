@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ewb_mj.files import InputError
+
 __all__ = ["ResultsFile", "read_results", "plot_robustness_map", "check_campaign_file", "campaign_hash",
            "RESULTS_NAME", "CAMPAIGN_NAME", "CASE_COLUMNS"]
 
@@ -64,7 +66,7 @@ class ResultsFile:
         self._write_atomic = write_atomic
         header, body = read_results(self.path)
         if header and header != columns:
-            raise ValueError(f"{self.path}: written by a campaign with other columns; use a new --out")
+            raise InputError(f"{self.path}: written by a campaign with other columns; use a new --out")
         self.rows: dict[int, list[str]] = {}
         for r in body:
             self.rows.setdefault(int(r[0]), r)
@@ -231,16 +233,16 @@ def check_campaign_file(out_dir: Path, ident: dict, cases: list) -> None:
         try:
             old = json.loads(path.read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-            raise ValueError(f"{path}: unreadable campaign file; use a new --out") from None
+            raise InputError(f"{path}: unreadable campaign file; use a new --out") from None
         stored = old.pop("hash", None) if isinstance(old, dict) else None
         if old != ident or stored not in (None, digest):
-            raise ValueError(f"{out_dir}: holds a different campaign ({CAMPAIGN_NAME} {stored or '?'}, this one "
+            raise InputError(f"{out_dir}: holds a different campaign ({CAMPAIGN_NAME} {stored or '?'}, this one "
                              f"{digest}); use a new --out")
         _check_rows(results, cases)
         return
     header, rows = read_results(results)
     if header or rows or (results.exists() and results.stat().st_size):
-        raise ValueError(f"{results}: results without their {CAMPAIGN_NAME}: whose they are is unknown; "
+        raise InputError(f"{results}: results without their {CAMPAIGN_NAME}: whose they are is unknown; "
                          "use a new --out")
     write_atomic(path, json.dumps({**ident, "hash": digest}, indent=2) + "\n")
 
@@ -253,7 +255,7 @@ def _check_rows(results: Path, case_list: list) -> None:
         return
     col = {c: i for i, c in enumerate(header)}
     if any(c not in col for c in CASE_COLUMNS):
-        raise ValueError(f"{results}: not a results file of this campaign (columns {header[:4]})")
+        raise InputError(f"{results}: not a results file of this campaign (columns {header[:4]})")
     cases = {c.case_id: c for c in case_list}
     seen: set[int] = set()
     for n, r in enumerate(rows, start=2):
@@ -264,6 +266,6 @@ def _check_rows(results: Path, case_list: list) -> None:
         except (KeyError, ValueError):
             ok = False
         if not ok:
-            raise ValueError(f"{results}: line {n} is not a case of this campaign ({', '.join(r[:4])}); "
+            raise InputError(f"{results}: line {n} is not a case of this campaign ({', '.join(r[:4])}); "
                              "use a new --out")
         seen.add(case.case_id)
