@@ -1,6 +1,13 @@
 """Files in and out: reading the files a user brings (parameter files, demand
-profiles) and writing outputs atomically (a temporary file, then a rename, so an
-interrupted or failed write leaves the earlier file intact)."""
+profiles) and writing outputs atomically.
+
+Every output goes through :func:`write_files_atomic` (:func:`write_atomic` for one
+file): a temporary file beside the target, flushed and fsynced, then renamed, so an
+interrupted or failed write (a full disk, ``EFBIG``, a read-only directory, SIGTERM)
+leaves the earlier file byte-identical and no temporary file. A target that is not a
+regular file (a directory, a device node, a FIFO) is refused; a symbolic link is
+written through (the file it points to is replaced, the link stays).
+"""
 
 from __future__ import annotations
 
@@ -90,8 +97,10 @@ def write_files_atomic(files: Mapping[Path, str | bytes]) -> None:
     their targets (with SIGINT and SIGTERM held back during the renames).
 
     On any failure or interrupt every temporary file is removed and every target is left
-    as it was (a file that was there is byte-identical). A target that is a symbolic link
-    is written through: the file it points to is replaced and the link stays. A target
+    as it was (a file that was there is byte-identical). A replaced file keeps its
+    permissions; a new one gets ``0666`` less the umask. A target that is a symbolic
+    link is written through, deliberately: the file it points to is replaced (created,
+    for a dangling link) and the link stays a link. A target
     that exists and is not a regular file (a directory, a device node, a FIFO) is refused
     with :class:`NotARegularFileError` before anything is written. Other ``OSError`` (a full
     disk, ``EFBIG``, a read-only directory) are raised naming the target.
@@ -107,16 +116,22 @@ def write_files_atomic(files: Mapping[Path, str | bytes]) -> None:
     try:
         for path, target, data in items:
             try:
-                fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+                with _signals_held():  # an interrupt here must not leave a temporary file unlisted
+                    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+                    staged.append((tmp, target))
             except OSError as exc:
                 raise _named(exc, path) from None
-            staged.append((tmp, target))
             try:
                 with os.fdopen(fd, "wb") as fh:
                     fh.write(data.encode("utf-8") if isinstance(data, str) else data)
                     fh.flush()
                     os.fsync(fh.fileno())
-                os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file ordinary permissions
+                # mkstemp creates 0600: keep the mode of the file replaced, else ordinary permissions
+                try:
+                    mode = stat.S_IMODE(os.stat(target).st_mode)
+                except FileNotFoundError:
+                    mode = 0o666 & ~umask
+                os.chmod(tmp, mode)
             except OSError as exc:
                 raise _named(exc, path) from None
         with _signals_held():
