@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+from ewb_mj.files import InputError
 from ewb_mj.loop.scenarios import T_STEP_S, Profile, Scenario, VehicleSetup
 from ewb_mj.model.params import BrakeParameters
 from ewb_mj.model.tyre import SURFACES, locked_mu, parse_surfaces
@@ -44,12 +45,12 @@ def vehicle_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, dir
     """Build ``emergency-stop`` or ``surface-change``; ValueError naming a bad option."""
     speed_kmh = DEFAULT_SPEED_KMH if speed_kmh is None else float(speed_kmh)
     if not (math.isfinite(speed_kmh) and SPEED_RANGE_KMH[0] <= speed_kmh <= SPEED_RANGE_KMH[1]):
-        raise ValueError(f"--speed-kmh: must be in [{SPEED_RANGE_KMH[0]:g}, {SPEED_RANGE_KMH[1]:g}] km/h, "
+        raise InputError(f"--speed-kmh: must be in [{SPEED_RANGE_KMH[0]:g}, {SPEED_RANGE_KMH[1]:g}] km/h, "
                          f"got {speed_kmh:g}")
     if name == "surface-change":
         surfaces = parse_surfaces(surface or "dry,ice@20")
         if abs_on is False:
-            raise ValueError("--abs: surface-change is an ABS stop (use emergency-stop --abs off --surface ...)")
+            raise InputError("--abs: surface-change is an ABS stop (use emergency-stop --abs off --surface ...)")
         abs_on = True
     else:
         surfaces = parse_surfaces(surface or "dry")

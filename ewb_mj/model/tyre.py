@@ -23,6 +23,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from ewb_mj.files import InputError
+
 __all__ = ["Surface", "SURFACES", "burckhardt_mu", "burckhardt_slope", "wheel_slip", "peak_slip", "peak_mu",
            "locked_mu", "parse_surfaces"]
 
@@ -93,19 +95,19 @@ def parse_surfaces(text: str) -> tuple[tuple[str, float], ...]:
     for i, item in enumerate(text.split(",")):
         name, sep, at = (part.strip() for part in item.partition("@"))
         if name not in SURFACES:
-            raise ValueError(f"--surface: unknown surface {name!r}; known: {', '.join(SURFACES)}")
+            raise InputError(f"--surface: unknown surface {name!r}; known: {', '.join(SURFACES)}")
         if i == 0:
             if sep:
-                raise ValueError("--surface: the first surface starts at 0 m (write dry,ice@20)")
+                raise InputError("--surface: the first surface starts at 0 m (write dry,ice@20)")
             start = 0.0
         else:
             if not sep:
-                raise ValueError(f"--surface: {item.strip()!r}: give where it starts, e.g. {name}@20 (m)")
+                raise InputError(f"--surface: {item.strip()!r}: give where it starts, e.g. {name}@20 (m)")
             try:
                 start = float(at)
             except ValueError:
-                raise ValueError(f"--surface: {item.strip()!r}: not a distance in m") from None
+                raise InputError(f"--surface: {item.strip()!r}: not a distance in m") from None
             if not (math.isfinite(start) and start > out[-1][1]):
-                raise ValueError(f"--surface: {item.strip()!r}: must start after {out[-1][1]:g} m")
+                raise InputError(f"--surface: {item.strip()!r}: must start after {out[-1][1]:g} m")
         out.append((name, start))
     return tuple(out)
