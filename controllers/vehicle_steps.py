@@ -74,7 +74,8 @@ class VehicleReducedRun(NamedTuple):
 
     base: ReducedRun
     vehicle: VehicleRun
-    motion_state: np.ndarray  # (2,) vehicle speed, m/s, and distance, m (the plant's, updated)
+    speed_m_s: np.ndarray  # (1,) the vehicle's speed, m/s (a view of the plant's, updated)
+    distance_m: np.ndarray  # (1,) the vehicle's travel, m (a view of the plant's, updated)
     brake_torque_nm: np.ndarray  # (1,) the pads' torque of the last step (the plant's, updated)
 
 
@@ -181,11 +182,11 @@ def _advance_plant(plant, k, motor_voltage_v, mu):
             r = _region(base, m)  # the new flank, the old rotation (as the plant's clamp force reads it)
             force = reduced_clamp_force_n(x, base.region_c0[r], base.region_f0[r])
             limit = 2.0 * mu * force * base.effective_radius_m
-            state = plant.motion_state
-            v_next, w_next, tyre_force, torque = reduced_wheel_step(vehicle.car, state[0], disc[0], state[1], limit,
-                                                                    dt)
-            state[0] = v_next
-            state[1] = state[1] + v_next * dt
+            speed, distance = plant.speed_m_s, plant.distance_m
+            v_next, w_next, tyre_force, torque = reduced_wheel_step(vehicle.car, speed[0], disc[0], distance[0],
+                                                                    limit, dt)
+            speed[0] = v_next
+            distance[0] = distance[0] + v_next * dt
             disc[0] = w_next
             plant.brake_torque_nm[0] = torque
             book_step(vehicle.log, vehicle.car, v_next, w_next, tyre_force, torque, dt)
@@ -228,6 +229,6 @@ def _record_plant(plant, row):
         return impl
     if _is(plant, VehicleReducedRun):
         def impl(plant, row):  # pragma: no cover
-            _record(plant.vehicle, row, plant.motion_state[0], plant.base.disc[0], plant.motion_state[1])
+            _record(plant.vehicle, row, plant.speed_m_s[0], plant.base.disc[0], plant.distance_m[0])
         return impl
     return None

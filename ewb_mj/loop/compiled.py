@@ -151,7 +151,8 @@ def _vehicle_run(plant, road, base, n_rows: int):
     if isinstance(base, MultibodyRun):
         return VehicleMultibodyRun(base, vehicle, int(plant._tyre_act), int(plant._vehicle_dof), int(plant._vehicle_q),
                                    plant.models[0].actuator_biasprm, np.zeros(2))
-    return VehicleReducedRun(base, vehicle, plant._vehicle[0], plant._wheel_brake_torque_nm[0:1])
+    return VehicleReducedRun(base, vehicle, plant._vehicle[0:1, 0], plant._vehicle[0:1, 1],
+                             plant._wheel_brake_torque_nm[0:1])
 
 
 def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurement, *, n_steps: int,
