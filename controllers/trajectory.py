@@ -67,6 +67,9 @@ __all__ = ["TrajectoryGenerator", "TrajectoryArrays", "TrajectoryConfig", "TG_MO
 TG_MODES: dict[str, tuple[float, float]] = {
     "comfort": (0.25, 0.02),
     "abs": (0.5, 0.04),
+    # What the 12 V motor allows within its current limit: the step-40kN-fast scenario's build-up,
+    # at the voltage limit for part of the rise (the paper's Fig. 16 shows some 25 A of battery current).
+    "fast": (0.9, 0.3),
 }
 
 _MU_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -282,7 +285,7 @@ class TrajectoryGenerator:
 
     # --- configuration ------------------------------------------------------------------
     def set_mode(self, mode: str) -> None:
-        """Switch between ``"comfort"`` and ``"abs"``."""
+        """Switch between ``"comfort"``, ``"abs"`` and ``"fast"`` (:data:`TG_MODES`)."""
         if mode not in TG_MODES:
             raise ValueError(f"trajectory mode: must be one of {', '.join(TG_MODES)}, got {mode!r}")
         self.mode = mode

@@ -187,3 +187,24 @@ def test_recording_of_an_abs_stop_draws_the_tyre_force(tmp_path, capsys):
     for ti, v in zip(t[::20], vectors[::20], strict=True):
         assert v[0][0] == pytest.approx(rows[round(ti, 6)] * 1e-6, abs=1e-9)  # 1 mm per kN, the run's force
     assert len(read_scalars(path, "signals/clamp_force_n")[0]) > 0
+
+
+def test_fast_mode_builds_up_at_the_voltage_limit(params):
+    """step-40kN-fast (issue 14 item 2): the trajectory generator's fast mode lets the cascade
+    reach the 12 V supply during the rise, with a battery-current peak well beyond the comfort
+    step's, and a rise at least twice as fast."""
+    from ewb_mj.studies.metrics import step_metrics
+
+    out = {}
+    for name in ("step-40kN", "step-40kN-fast"):
+        scenario = build_scenario(name, params)
+        s = batch_member(run_closed_loop(make_plant("mujoco", params, scenario), make_controller("cascaded", params),
+                                         scenario), 0)
+        out[name] = (s, step_metrics(s["t_s"], s["clamp_force_n"], scenario.step_time_s, 0.0, 40e3,
+                                     scenario.duration_s))
+    fast, slow = out["step-40kN-fast"], out["step-40kN"]
+    assert np.max(np.abs(fast[0]["motor_voltage_v"])) >= 0.99 * params.supply_voltage_v
+    assert np.max(np.abs(slow[0]["motor_voltage_v"])) < 0.5 * params.supply_voltage_v
+    assert np.max(fast[0]["battery_current_a"]) > 5 * np.max(slow[0]["battery_current_a"])
+    assert fast[1]["rise_time_s"] < 0.5 * slow[1]["rise_time_s"]
+    assert abs(fast[1]["steady_state_error_pct"]) < 1.0

@@ -259,8 +259,8 @@ STANDSTILL_SCENARIO_NAMES = ("park", "park-unpowered", "stop-and-hold")
 #: Scenarios of the quarter car on the road (:mod:`ewb_mj.loop.vehicle_scenarios`).
 VEHICLE_SCENARIO_NAMES = ("emergency-stop", "surface-change")
 
-SCENARIO_NAMES = ("step", "step-40kN", "steps-1-5-1kN", "ramp-15kN", "mu-sweep", "reversal", "fade", "stop",
-                  "stuck-force-sensor-rising-demand", *FAULT_SCENARIO_NAMES, *STANDSTILL_SCENARIO_NAMES,
+SCENARIO_NAMES = ("step", "step-40kN", "step-40kN-fast", "steps-1-5-1kN", "ramp-15kN", "mu-sweep", "reversal", "fade",
+                  "stop", "stuck-force-sensor-rising-demand", *FAULT_SCENARIO_NAMES, *STANDSTILL_SCENARIO_NAMES,
                   *VEHICLE_SCENARIO_NAMES)
 
 #: Earlier scenario names -> today's (each fault scenario is now named as its fault kind);
@@ -272,6 +272,7 @@ DEPRECATED_SCENARIO_NAMES = {"stuck-sensor": "stuck-force-sensor-rising-demand",
 SCENARIO_DESCRIPTIONS = {
     "step": "force step (default 10 kN) at 0.05 s on the roller bench, ABS mode",
     "step-40kN": "40 kN step in comfort mode (the paper's Fig. 16)",
+    "step-40kN-fast": "40 kN step in the fast mode: the voltage-limited build-up, battery-current peak, hold",
     "steps-1-5-1kN": "1 kN, a step to 5 kN and back (Fig. 18)",
     "ramp-15kN": "ramp to 15 kN in 1 s and back (Fig. 19)",
     "mu-sweep": "10 kN steps at mu = 0, 0.25, 0.5, 0.75, 1 as one batch (Figs. 14, 15)",
@@ -373,18 +374,20 @@ def build_scenario(name: str, params: BrakeParameters, *, mu: float = 0.4, direc
     const_mu = Profile.constant(mu)
     common = {"direction": direction}
 
-    if name in ("step", "step-40kN", "mu-sweep"):
-        force = {"step": 10e3, "step-40kN": 40e3, "mu-sweep": 10e3}[name]
-        if demand_n is not None and name != "step-40kN":
+    if name in ("step", "step-40kN", "step-40kN-fast", "mu-sweep"):
+        force = {"step": 10e3, "step-40kN": 40e3, "step-40kN-fast": 40e3, "mu-sweep": 10e3}[name]
+        if demand_n is not None and name not in ("step-40kN", "step-40kN-fast"):
             force = demand_n
-        dur = duration_s or (0.8 if name == "step-40kN" else 0.6)
+        dur = duration_s or (0.8 if name.startswith("step-40kN") else 0.6)
         s = Scenario(
             name=name,
             description={"step": f"step to {force / 1e3:g} kN at mu = {mu:g}",
                          "step-40kN": f"40 kN step at mu = {mu:g} (Fig. 16)",
+                         "step-40kN-fast": f"40 kN step at mu = {mu:g}, the trajectory generator's fast mode: "
+                                           "the build-up the 12 V motor allows",
                          "mu-sweep": f"{force / 1e3:g} kN steps at mu = 0, 0.25, 0.5, 0.75, 1 (Figs. 14, 15)"}[name],
             duration_s=dur, demand_n=_step(force), mu=const_mu, disc_speed_rad_s=bench,
-            trajectory_mode="comfort" if name == "step-40kN" else "abs",
+            trajectory_mode={"step-40kN": "comfort", "step-40kN-fast": "fast"}.get(name, "abs"),
             batch_mu=(0.0, 0.25, 0.5, 0.75, 1.0) if name == "mu-sweep" else None,
             step_time_s=T_STEP_S, step_from_n=0.0, step_to_n=force, hold_window_s=(T_STEP_S, dur), **common)
         return s
