@@ -322,6 +322,41 @@ def _region(plant, mu_index):  # pragma: no cover
     return (mu_index * 3 + rotation + 1) * 2 + flank
 
 
+@numba.njit(cache=True, inline="always")
+def reduced_state_step(plant, mu_index, motor_voltage_v):  # pragma: no cover
+    """One period of the reduced plant's state in its present region, and the disc's angle."""
+    r = _region(plant, mu_index)
+    reduced_advance(plant.x, plant.region_ad[r], plant.region_bd[r], plant.region_ed[r], motor_voltage_v,
+                    plant.scratch)
+    plant.disc[1] = plant.disc[1] + plant.disc[0] * plant.dt_s
+
+
+@numba.njit(cache=True, inline="always")
+def reduced_force_n(plant, mu_index):  # pragma: no cover
+    """The reduced plant's clamp force in its present region, N."""
+    r = _region(plant, mu_index)
+    return reduced_clamp_force_n(plant.x, plant.region_c0[r], plant.region_f0[r])
+
+
+@numba.njit(cache=True, inline="always")
+def reduced_diverged(plant, k):  # pragma: no cover
+    """Whether the reduced plant's state is not finite (checked every ``check_every`` steps)."""
+    if (k + 1) % plant.check_every == 0:
+        for j in range(plant.x.shape[0]):
+            if not math.isfinite(plant.x[j]):
+                return True
+    return False
+
+
+@numba.njit(cache=True, inline="always")
+def reduced_signals(plant, clamp_force_n, brake_torque_nm):  # pragma: no cover
+    """The reduced plant's :class:`PlantSignals` (the state ``x_W, v_W, theta_M, omega_M, i_M``)."""
+    x, disc = plant.x, plant.disc
+    return PlantSignals(
+        clamp_force_n=clamp_force_n, motor_angle_rad=x[2], motor_speed_rad_s=x[3], motor_current_a=x[4],
+        wedge_position_m=x[0], brake_torque_nm=brake_torque_nm, disc_speed_rad_s=disc[0], disc_angle_rad=disc[1])
+
+
 @overload(advance_plant, inline="always")
 def _advance_plant(plant, k, motor_voltage_v, mu):
     if _is(plant, MultibodyRun):
@@ -340,21 +375,12 @@ def _advance_plant(plant, k, motor_voltage_v, mu):
     if _is(plant, ReducedRun):
         def impl(plant, k, motor_voltage_v, mu):  # pragma: no cover
             m = plant.mu_index_steps[k]
-            r = _region(plant, m)
-            x, disc, dt = plant.x, plant.disc, plant.dt_s
-            reduced_advance(x, plant.region_ad[r], plant.region_bd[r], plant.region_ed[r], motor_voltage_v,
-                            plant.scratch)
-            disc[1] = disc[1] + disc[0] * dt
+            reduced_state_step(plant, m, motor_voltage_v)
             if not plant.bench:
-                r = _region(plant, m)
-                force = reduced_clamp_force_n(x, plant.region_c0[r], plant.region_f0[r])
-                torque = reduced_brake_torque_nm(mu, force, plant.effective_radius_m, disc[0])
-                disc[0] = free_disc_speed_rad_s(disc[0], torque, plant.free_disc_inertia_kg_m2, dt)
-            if (k + 1) % plant.check_every == 0:
-                for j in range(x.shape[0]):
-                    if not math.isfinite(x[j]):
-                        return DIVERGED
-            return 0
+                disc = plant.disc
+                torque = reduced_brake_torque_nm(mu, reduced_force_n(plant, m), plant.effective_radius_m, disc[0])
+                disc[0] = free_disc_speed_rad_s(disc[0], torque, plant.free_disc_inertia_kg_m2, plant.dt_s)
+            return DIVERGED if reduced_diverged(plant, k) else 0
         return impl
     return None
 
@@ -374,14 +400,9 @@ def _plant_signals(plant, k, mu):
         return impl
     if _is(plant, ReducedRun):
         def impl(plant, k, mu):  # pragma: no cover
-            x, disc = plant.x, plant.disc
-            r = _region(plant, plant.mu_index_steps[k])
-            force = reduced_clamp_force_n(x, plant.region_c0[r], plant.region_f0[r])
-            return PlantSignals(
-                clamp_force_n=force, motor_angle_rad=x[2], motor_speed_rad_s=x[3], motor_current_a=x[4],
-                wedge_position_m=x[0],
-                brake_torque_nm=reduced_brake_torque_nm(mu, force, plant.effective_radius_m, disc[0]),
-                disc_speed_rad_s=disc[0], disc_angle_rad=disc[1])
+            force = reduced_force_n(plant, plant.mu_index_steps[k])
+            return reduced_signals(plant, force,
+                                   reduced_brake_torque_nm(mu, force, plant.effective_radius_m, plant.disc[0]))
         return impl
     return None
 

@@ -14,7 +14,6 @@ vehicle's columns (:data:`ewb_mj.loop.vehicle.VEHICLE_COLUMNS` order).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numba
@@ -25,17 +24,18 @@ from ewb_mj.controllers.abs import AbsOptions, AbsState, abs_step
 from ewb_mj.controllers.closed_loop import (
     DIVERGED,
     MultibodyRun,
-    PlantSignals,
     ReducedRun,
-    _region,
     advance_plant,
     plant_signals,
     prepare_plant,
     record_plant,
+    reduced_diverged,
+    reduced_force_n,
+    reduced_signals,
+    reduced_state_step,
     shape_demand,
 )
 from ewb_mj.plants.kernels import pad_friction_torque_nm
-from ewb_mj.plants.reduced import reduced_advance, reduced_clamp_force_n
 from ewb_mj.plants.vehicle import QuarterCar, book_step, reduced_wheel_step, tyre_linearisation
 
 __all__ = ["VehicleRun", "VehicleMultibodyRun", "VehicleReducedRun"]
@@ -174,14 +174,10 @@ def _advance_plant(plant, k, motor_voltage_v, mu):
         def impl(plant, k, motor_voltage_v, mu):  # pragma: no cover
             base, vehicle = plant.base, plant.vehicle
             m = base.mu_index_steps[k]
-            r = _region(base, m)
-            x, disc, dt = base.x, base.disc, base.dt_s
-            reduced_advance(x, base.region_ad[r], base.region_bd[r], base.region_ed[r], motor_voltage_v,
-                            base.scratch)
-            disc[1] = disc[1] + disc[0] * dt
-            r = _region(base, m)  # the new flank, the old rotation (as the plant's clamp force reads it)
-            force = reduced_clamp_force_n(x, base.region_c0[r], base.region_f0[r])
-            limit = 2.0 * mu * force * base.effective_radius_m
+            disc, dt = base.disc, base.dt_s
+            reduced_state_step(base, m, motor_voltage_v)
+            # The new flank, the old rotation (as the plant's clamp force reads it).
+            limit = 2.0 * mu * reduced_force_n(base, m) * base.effective_radius_m
             speed, distance = plant.speed_m_s, plant.distance_m
             v_next, w_next, tyre_force, torque = reduced_wheel_step(vehicle.car, speed[0], disc[0], distance[0],
                                                                     limit, dt)
@@ -191,11 +187,7 @@ def _advance_plant(plant, k, motor_voltage_v, mu):
             plant.brake_torque_nm[0] = torque
             book_step(vehicle.log, vehicle.car, v_next, w_next, tyre_force, torque, dt)
             _after_motion(vehicle, v_next)
-            if (k + 1) % base.check_every == 0:
-                for j in range(x.shape[0]):
-                    if not math.isfinite(x[j]):
-                        return DIVERGED
-            return 0
+            return DIVERGED if reduced_diverged(base, k) else 0
         return impl
     return None
 
@@ -209,12 +201,7 @@ def _plant_signals(plant, k, mu):
     if _is(plant, VehicleReducedRun):
         def impl(plant, k, mu):  # pragma: no cover
             base = plant.base
-            x, disc = base.x, base.disc
-            r = _region(base, base.mu_index_steps[k])
-            return PlantSignals(
-                clamp_force_n=reduced_clamp_force_n(x, base.region_c0[r], base.region_f0[r]), motor_angle_rad=x[2],
-                motor_speed_rad_s=x[3], motor_current_a=x[4], wedge_position_m=x[0],
-                brake_torque_nm=plant.brake_torque_nm[0], disc_speed_rad_s=disc[0], disc_angle_rad=disc[1])
+            return reduced_signals(base, reduced_force_n(base, base.mu_index_steps[k]), plant.brake_torque_nm[0])
         return impl
     return None
 
