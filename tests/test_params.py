@@ -59,3 +59,30 @@ def test_wedge_angle_changes_mjcf_and_reduced_model(params):
     # tan(16 deg) = 0.287 < 0.4 < tan(20 deg)... both self-energising at 0.4,
     # but the smaller angle is more so: a larger unstable pole.
     assert reduced_model(other, 0.4).poles[0].real > reduced_model(params, 0.4).poles[0].real
+
+
+def test_every_numeric_field_has_a_plausible_range_around_its_nominal_value():
+    from dataclasses import fields
+
+    from ewb_mj.model.params import PLAUSIBLE_RANGES, BrakeParameters
+
+    numeric = {f.name for f in fields(BrakeParameters) if f.type in ("float", "int")}
+    assert set(PLAUSIBLE_RANGES) == numeric
+    p = nominal_parameters()
+    for name, (low, high, unit, why) in PLAUSIBLE_RANGES.items():
+        assert 0 <= low <= getattr(p, name) <= high and low < high and unit and why, name
+    # The settings the divergence demonstrations use (docs/faults.md) stay inside.
+    p.replace(wedge_mass_kg=1e-6)
+    p.replace(caliper_stiffness_n_per_m=1e11)
+
+
+@pytest.mark.parametrize("field, value", [("wedge_mass_kg", 1e300), ("motor_inertia_kg_m2", 1e300),
+                                          ("rod_length_m", 1e-9), ("disc_radius_m", 1e300), ("timestep_s", 1e-300),
+                                          ("wedge_mass_kg", 10**401), ("caliper_stiffness_n_per_m", 1e300)])
+def test_absurd_but_finite_values_are_refused_naming_the_range(field, value):
+    from ewb_mj.model.params import PLAUSIBLE_RANGES, ParameterError
+
+    low, high, unit, _ = PLAUSIBLE_RANGES[field]
+    with pytest.raises(ParameterError) as info:
+        nominal_parameters().replace(**{field: value})
+    assert str(info.value).startswith(f"{field}: ") and f"plausible range [{low:g}, {high:g}] {unit}" in str(info.value)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ewb_mj.files import InputError, dumps, read_user_text, write_atomic  # noqa: F401 - dumps, write_atomic: the commands take them from here
-from ewb_mj.model.params import BrakeParameters, nominal_parameters
+from ewb_mj.model.params import PLAUSIBLE_RANGES, BrakeParameters, nominal_parameters, plausible_range_text
 
 __all__ = ["UsageError", "add_params_options", "params_from_args", "read_params_file", "finite_float", "write_atomic",
            "prepare_out_dir", "check_controller"]
@@ -112,10 +112,6 @@ def add_params_options(parser: argparse.ArgumentParser) -> None:
                         help="override one parameter field (repeatable)")
 
 
-#: Upper bounds of the integer fields (beyond them the sensor models overflow).
-_INT_LIMITS = {"force_sensor_bits": 32, "encoder_counts_per_rev": 2**31}
-
-
 def _coerce(name: str, value: Any, source: str, *, strict: bool = False) -> Any:
     """One field's value, converted to the field's type; :class:`UsageError` naming ``source`` and the field.
 
@@ -145,13 +141,19 @@ def _coerce(name: str, value: Any, source: str, *, strict: bool = False) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         raise UsageError(f"{source}: {name}: must be finite, got {value!r}")
     if kind == "int":
-        if not float(value).is_integer():
+        if isinstance(value, float) and not value.is_integer():
             raise UsageError(f"{source}: {name}: must be an integer, got {value!r}")
         value = int(value)
-        if name in _INT_LIMITS and value > _INT_LIMITS[name]:
-            raise UsageError(f"{source}: {name}: must be <= {_INT_LIMITS[name]}, got {value!r}")
+        high = PLAUSIBLE_RANGES[name][1]
+        if value > high:  # beyond it the sensor models overflow
+            shown = value if value < 10**16 else f"an integer of {len(str(value))} digits"
+            raise UsageError(f"{source}: {name}: must be <= {high}, got {shown}")
         return value
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # an integer beyond any float (a 401-digit TOML integer)
+        raise UsageError(f"{source}: {name}: an integer of {len(str(abs(value)))} digits is outside the plausible "
+                         f"range {plausible_range_text(name)}") from None
 
 
 def _validated(changes: dict[str, Any], source: str) -> BrakeParameters:

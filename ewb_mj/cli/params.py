@@ -7,7 +7,7 @@ import sys
 
 from ewb_mj.cli.common import add_params_options, params_from_args
 from ewb_mj.files import dumps, write_atomic
-from ewb_mj.model.params import BrakeParameters
+from ewb_mj.model.params import PLAUSIBLE_RANGES, BrakeParameters
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,7 +24,11 @@ def toml_template(params: BrakeParameters) -> str:
     lines = ["# ewb-mj parameter file: any subset of these fields overrides the nominal set.",
              "# SI units, as in each field's name. Use with --params FILE.toml.", ""]
     for name, value in params.to_dict().items():
-        lines.append(f"# {docs[name]}")
+        plausible = ""
+        if name in PLAUSIBLE_RANGES:
+            low, high, unit, _ = PLAUSIBLE_RANGES[name]
+            plausible = f" (plausible: {low:g} to {high:g} {unit})"
+        lines.append(f"# {docs[name]}{plausible}")
         lines.append(f'{name} = "{value}"' if isinstance(value, str) else f"{name} = {value!r}")
         lines.append("")
     return "\n".join(lines)

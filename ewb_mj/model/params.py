@@ -19,7 +19,8 @@ from typing import Any
 
 from ewb_mj.files import InputError
 
-__all__ = ["BrakeParameters", "ParameterError", "nominal_parameters", "CALIPER_LAWS", "SCREW_MODELS"]
+__all__ = ["BrakeParameters", "ParameterError", "PLAUSIBLE_RANGES", "plausible_range_text", "nominal_parameters",
+           "CALIPER_LAWS", "SCREW_MODELS"]
 
 #: Caliper spring laws the multibody model can use.
 CALIPER_LAWS = ("linear", "nonlinear")
@@ -40,6 +41,75 @@ def caliper_spring_force_n(deflection_m, nonlinear, stiffness_n_per_m, k1_n_per_
 
 class ParameterError(InputError):
     """A parameter set that does not validate: the message names the field and the problem."""
+
+
+_MASS = "from a milligram, which diverges visibly, to 100 kg"
+_STIFF = "from a rubber block to 20 times a steel bar; outside it the run means nothing"
+_DAMP = "from next to none to far beyond any critical damping of these masses"
+#: The plausible range of every numeric field: name -> (lowest, highest, unit, why).
+#: Finite values outside it (a 1e300 kg wedge, a 1 nm rod, a 1e-300 s timestep) make a
+#: run meaningless or endless; they are refused naming the range. Both ends are allowed.
+PLAUSIBLE_RANGES: dict[str, tuple[float, float, str, str]] = {
+    "wedge_angle_rad": (1e-3, math.radians(45.0), "rad", "a wedge, not a flat plate or a wall"),
+    "wedge_mass_kg": (1e-6, 100.0, "kg", _MASS),
+    "caliper_stiffness_n_per_m": (1e5, 1e12, "N/m", _STIFF),
+    "caliper_k1_n_per_m": (1e5, 1e12, "N/m", _STIFF),
+    "caliper_k3_n_per_m3": (1e6, 1e19, "N/m^3", "a cubic term from negligible to dominant at 0.1 mm"),
+    "caliper_mass_kg": (1e-6, 100.0, "kg", _MASS),
+    "outer_pad_mass_kg": (1e-6, 100.0, "kg", _MASS),
+    "caliper_guide_damping_n_s_per_m": (1e-6, 1e9, "N s/m", _DAMP),
+    "caliper_bridge_damping_n_s_per_m": (1e-6, 1e9, "N s/m", _DAMP),
+    "screw_lead_m": (1e-5, 0.1, "m", "a screw thread from 10 um to 10 cm per turn"),
+    "screw_efficiency_driving": (1e-3, 1.0, "-", "an efficiency"),
+    "screw_efficiency_backdriving": (1e-3, 1.0, "-", "an efficiency"),
+    "axial_stiffness_n_per_m": (1e5, 1e12, "N/m", _STIFF),
+    "axial_damping_n_s_per_m": (1e-6, 1e9, "N s/m", _DAMP),
+    "rod_length_m": (5e-3, 0.5, "m", "a rod that fits in a caliper and spans the wedge's travel"),
+    "nut_mass_kg": (1e-6, 100.0, "kg", _MASS),
+    "rod_mass_kg": (1e-6, 100.0, "kg", _MASS),
+    "motor_resistance_ohm": (1e-4, 100.0, "ohm", "a winding of a brake motor"),
+    "motor_inductance_h": (1e-8, 1.0, "H", "a winding of a brake motor"),
+    "motor_torque_constant_nm_per_a": (1e-4, 10.0, "N m/A", "a motor from a toy to a traction drive"),
+    "motor_inertia_kg_m2": (1e-9, 0.1, "kg m^2", "a rotor from a watch motor to a flywheel; beyond it the "
+                            "motor cannot move the wedge in a run"),
+    "motor_damping_nm_s_per_rad": (1e-9, 1.0, "N m s/rad", "viscous friction of a small motor"),
+    "supply_voltage_v": (1.0, 1000.0, "V", "a vehicle supply"),
+    "quiescent_current_a": (1e-6, 100.0, "A", "an electronics' standby current"),
+    "effective_radius_m": (0.01, 2.0, "m", "a brake disc"),
+    "disc_radius_m": (0.01, 2.0, "m", "a brake disc"),
+    "disc_thickness_m": (1e-3, 0.5, "m", "a brake disc"),
+    "disc_mass_kg": (1e-3, 1e4, "kg", "a brake disc"),
+    "rig_inertia_kg_m2": (1e-6, 1e6, "kg m^2", "a roller bench, from a bare disc to a truck"),
+    "wheel_radius_m": (0.01, 5.0, "m", "a wheel"),
+    "bench_disc_speed_rad_s": (1e-3, 1e4, "rad/s", "a turning disc"),
+    "pad_friction_lag_s": (1e-7, 10.0, "s", "a lag of the pad force, from none to seconds"),
+    "static_friction_ratio": (1.0, 2.0, "-", "mu_s >= mu, at most twice"),
+    "pad_stick_speed_m_s": (1e-9, 1.0, "m/s", "a creep speed"),
+    "pad_shear_stiffness_n_per_m": (1e5, 1e13, "N/m", _STIFF),
+    "pad_shear_damping_n_s_per_m": (1e-6, 1e10, "N s/m", _DAMP),
+    "force_sensor_range_n": (1e3, 1e7, "N", "a clamp-force sensor"),
+    "force_sensor_bits": (1, 32, "bits", "an analogue-to-digital converter; beyond 32 bits the sensor model "
+                          "overflows"),
+    "force_sensor_noise_std_n": (0.0, 1e5, "N", "a sensor's noise"),
+    "encoder_counts_per_rev": (1, 2**31, "counts", "an encoder; beyond 2^31 the sensor model overflows"),
+    "current_sensor_noise_std_a": (0.0, 100.0, "A", "a sensor's noise"),
+    "wheel_speed_threshold_rad_s": (1e-6, 100.0, "rad/s", "a wheel-speed sensor's threshold"),
+    "timestep_s": (1e-6, 1e-3, "s", "below 1 us a run takes more than 100 steps per control period (60 s: "
+                   "6e7 steps); above 1 ms the stiff drive is not resolved"),
+}
+
+
+def _shown(value: float, unit: str) -> str:
+    """A value for a message: ``"1e+300 kg"``, or the digit count of an integer beyond any float."""
+    if isinstance(value, int) and abs(value) >= 10**16:
+        return f"an integer of {len(str(abs(value)))} digits"
+    return f"{value:.6g} {unit}"
+
+
+def plausible_range_text(name: str) -> str:
+    """``"[low, high] unit (why)"`` of a field (:data:`PLAUSIBLE_RANGES`)."""
+    low, high, unit, why = PLAUSIBLE_RANGES[name]
+    return f"[{low:g}, {high:g}] {unit} ({why})"
 
 
 def _f(default: float, doc: str, *, positive: bool = True, nonneg: bool = False) -> Any:
@@ -126,18 +196,22 @@ class BrakeParameters:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(f"{f.name}: must be a number, got {value!r}")
-            if f.type in ("int",) and not float(value).is_integer():
+            if f.type in ("int",) and isinstance(value, float) and not value.is_integer():
                 raise ParameterError(f"{f.name}: must be an integer, got {value!r}")
-            if not math.isfinite(value):
+            if isinstance(value, float) and not math.isfinite(value):
                 raise ParameterError(f"{f.name}: must be finite, got {value!r}")
+            if isinstance(value, int) and abs(value) >= 10**16 and f.name in PLAUSIBLE_RANGES:
+                # beyond any plausible value, and often beyond a float: not converted anywhere below
+                raise ParameterError(f"{f.name}: {_shown(value, '').strip()} is outside the plausible range "
+                                     f"{plausible_range_text(f.name)}")
             if f.metadata.get("nonneg"):
                 if value < 0:
                     raise ParameterError(f"{f.name}: must be >= 0, got {value!r}")
             elif f.metadata.get("positive") and value <= 0:
                 raise ParameterError(f"{f.name}: must be > 0, got {value!r}")
-        alpha_deg = math.degrees(self.wedge_angle_rad)
-        if not 0.0 < alpha_deg < 45.0:
-            raise ParameterError(f"wedge_angle_rad: must be in (0, 45) deg, got {alpha_deg:.6g} deg")
+        if not 0.0 < self.wedge_angle_rad < math.radians(45.0):
+            raise ParameterError(f"wedge_angle_rad: must be in (0, 45) deg, got "
+                                 f"{math.degrees(self.wedge_angle_rad):.6g} deg")
         for name in ("screw_efficiency_driving", "screw_efficiency_backdriving"):
             if getattr(self, name) > 1.0:
                 raise ParameterError(f"{name}: must be in (0, 1], got {getattr(self, name)!r}")
@@ -148,6 +222,22 @@ class BrakeParameters:
             raise ParameterError("effective_radius_m: must be smaller than disc_radius_m")
         if self.timestep_s > 1e-3:
             raise ParameterError(f"timestep_s: must be <= 1e-3 s for the stiff drive, got {self.timestep_s!r}")
+        self._check_plausible()
+        span_m = 2.0 * self.caliper_deflection_m(self.force_sensor_range_n)
+        if self.rod_length_m <= span_m:  # backward, the rod turns by asin(s sin(2 alpha) / l), s sin(2 alpha) <= 2 d
+            raise ParameterError(f"rod_length_m: {self.rod_length_m:g} m cannot follow the wedge backward: it must be "
+                                 f"longer than twice the caliper's deflection at force_sensor_range_n "
+                                 f"({span_m * 1e3:.3g} mm)")
+
+    def _check_plausible(self) -> None:
+        """:class:`ParameterError` for the first field outside its :data:`PLAUSIBLE_RANGES`
+        (after the sign and the fields' own checks, so that a negative value still reads
+        "must be > 0" and an efficiency of 1.5 "must be in (0, 1]")."""
+        for name, (low, high, unit, _) in PLAUSIBLE_RANGES.items():
+            value = getattr(self, name)
+            if not low <= value <= high:
+                raise ParameterError(f"{name}: {_shown(value, unit)} is outside the plausible range "
+                                     f"{plausible_range_text(name)}")
 
     # --- derived quantities --------------------------------------------------------
     @property

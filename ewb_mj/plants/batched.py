@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from ewb_mj.model.params import BrakeParameters, caliper_spring_force_n
+from ewb_mj.model.params import BrakeParameters, ParameterError, caliper_spring_force_n
 from ewb_mj.plants.divergence import CHECK_INTERVAL_S, FORCE_LIMIT_FACTOR
 from ewb_mj.plants.interface import BrakePlant, Measurement, SensorModel
 from ewb_mj.plants.kernels import (
@@ -174,8 +174,10 @@ class BatchMujocoPlant(BrakePlant):
                 raise ValueError("member_params: the parameter sets compile to models of different sizes")
         n_sub = control_period_s / m.opt.timestep
         if abs(n_sub - round(n_sub)) > 1e-6 or round(n_sub) < 1:
-            raise ValueError(
-                f"control_period_s: must be a whole multiple of the timestep {m.opt.timestep} s, got {control_period_s}"
+            # The timestep is the user's (a parameter), the control period the loop's: bad input.
+            raise ParameterError(
+                f"timestep_s: {m.opt.timestep:g} s does not divide the control period {control_period_s:g} s "
+                "into whole steps (use the period divided by a whole number, e.g. 5e-5 s)"
             )
         self.substeps = int(round(n_sub))
         if nthread is None:

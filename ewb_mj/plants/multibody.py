@@ -35,7 +35,7 @@ import numpy as np
 
 from ewb_mj.files import InputError
 from ewb_mj.model.mjcf import caliper_mjcf
-from ewb_mj.model.params import BrakeParameters
+from ewb_mj.model.params import BrakeParameters, ParameterError
 from ewb_mj.plants.divergence import CHECK_INTERVAL_S, FORCE_LIMIT_FACTOR, PENETRATION_LIMIT_M, SimulationDiverged
 from ewb_mj.plants.interface import BrakePlant, Measurement
 from ewb_mj.plants.kernels import (
@@ -160,8 +160,10 @@ class MujocoPlant(BrakePlant):
         m = self.model
         n_sub = control_period_s / m.opt.timestep
         if abs(n_sub - round(n_sub)) > 1e-6 or round(n_sub) < 1:
-            raise ValueError(
-                f"control_period_s: must be a whole multiple of the timestep {m.opt.timestep} s, got {control_period_s}"
+            # The timestep is the user's (a parameter), the control period the loop's: bad input.
+            raise ParameterError(
+                f"timestep_s: {m.opt.timestep:g} s does not divide the control period {control_period_s:g} s "
+                "into whole steps (use the period divided by a whole number, e.g. 5e-5 s)"
             )
         self.substeps = int(round(n_sub))
         self.disc_mode = disc_mode
