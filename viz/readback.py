@@ -12,7 +12,7 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
-__all__ = ["entity_paths", "read_column", "read_translations", "read_scalars"]
+__all__ = ["entity_paths", "read_column", "read_translations", "read_scalars", "recording_problem"]
 
 
 def _batches(path: Path, entity: str) -> list[pa.RecordBatch]:
@@ -62,3 +62,32 @@ def read_scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
     """Logged ``Scalars`` of an entity: times (s) and values."""
     t, values = read_column(path, entity, "Scalars:scalars")
     return t, np.array([v[0] for v in values], dtype=float)
+
+
+def recording_problem(path: Path) -> str | None:
+    """What is wrong with a saved recording, one phrase, or ``None`` when it is whole.
+
+    A recording written by Rerun 0.41 (every ``.rrd`` ewb-mj writes) ends with a footer,
+    a manifest of its chunks, written last. A file without one stopped early: a copy cut
+    short, a disk that filled, a writer killed before it finished (whole frames, but not
+    the whole run), or an older Rerun's format. The frames are read through to say which.
+    """
+    import warnings
+
+    import rerun_bindings
+
+    try:
+        if rerun_bindings.check_for_rrd_footer(str(path)):
+            return None
+    except Exception:  # noqa: BLE001 - a damaged footer: read the frames to say what is wrong
+        pass
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "no footer/manifest: a legacy format"
+            for _ in RrdReader(path).stream():
+                pass
+    except Exception as exc:  # noqa: BLE001 - the reader's own words name the damage
+        reason = " ".join(str(exc).split()).split(": ", 1)[-1]
+        return f"truncated or damaged ({reason[:200]})"
+    return ("truncated: no footer after its last frame (its writer stopped before the end of the run), or written "
+            "by an older Rerun")
