@@ -62,15 +62,46 @@ class Interrupted(KeyboardInterrupt):
         self.signum = int(signum)
 
 
+#: After an interrupt, how often it is raised again in the main thread while no
+#: :class:`Interrupted` is on its way out, s (see :func:`interrupt_signals`).
+REINTERRUPT_PERIOD_S = 1.0
+
+
 @contextlib.contextmanager
 def interrupt_signals() -> Iterator[None]:
     """While inside, SIGINT and SIGTERM raise :class:`Interrupted` in the main thread (then restored).
 
-    Outside the main thread (where Python cannot install handlers) it does nothing.
+    An exception raised by a signal handler can be lost: where the main thread runs Python
+    code on behalf of C code that clears errors (a dict lookup calling ``__eq__`` while
+    numba loads a cached kernel was seen to swallow it, and the run went on to its end).
+    So after the first signal a watchdog thread raises it again in the main thread every
+    :data:`REINTERRUPT_PERIOD_S` until the command ends; the handler does not raise while
+    an interrupt is already being handled (an ``except`` or ``finally`` cleaning up), so
+    cleanup is not cut short. Outside the main thread (where Python cannot install
+    handlers) it does nothing.
     """
+    import _thread
+    import threading
+
+    state = {"signum": None}
+    done = threading.Event()
+    lock = threading.Lock()
+
+    def watchdog() -> None:
+        while not done.wait(REINTERRUPT_PERIOD_S):
+            with lock:
+                if not done.is_set():
+                    _thread.interrupt_main(state["signum"])  # the handler below runs in the main thread
 
     def handler(signum: int, frame) -> None:
-        raise Interrupted(signum)
+        if done.is_set():
+            return  # the command is over; the handlers are being restored
+        if state["signum"] is None:
+            state["signum"] = signum
+            threading.Thread(target=watchdog, name="ewb-mj-reinterrupt", daemon=True).start()
+        if isinstance(sys.exc_info()[1], KeyboardInterrupt):
+            return  # one is on its way out: let its cleanup finish
+        raise Interrupted(state["signum"])
 
     previous = {}
     try:
@@ -81,6 +112,8 @@ def interrupt_signals() -> Iterator[None]:
     try:
         yield
     finally:
+        with lock:
+            done.set()
         for sig, old in previous.items():
             signal.signal(sig, old)
 
