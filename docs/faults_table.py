@@ -13,8 +13,13 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import os
+import resource
+import signal
+import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from ewb_mj.cli.common import write_atomic
@@ -50,6 +55,13 @@ BAD_INPUTS = [
     ("model file does not compile", "m.xml", "<mujoco><worldbody>", ["--model", "{f}"]),
     ("model file of another system", "m.xml", "<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>",
      ["--model", "{f}"]),
+    ("absurd: 1e300 kg wedge", None, None, ["--set", "wedge_mass_kg=1e300"]),
+    ("absurd: 1e300 kg m^2 rotor", None, None, ["--set", "motor_inertia_kg_m2=1e300"]),
+    ("absurd: 1 nm rod", None, None, ["--set", "rod_length_m=1e-9"]),
+    ("absurd: 1e300 m disc", None, None, ["--set", "disc_radius_m=1e300"]),
+    ("absurd: 1e-300 s timestep", None, None, ["--set", "timestep_s=1e-300"]),
+    ("absurd: a 401-digit integer", "p.toml", f"wedge_mass_kg = {'9' * 401}\n", ["--params", "{f}"]),
+    ("timestep not dividing 1e-4 s", None, None, ["--set", "timestep_s=3e-5", "--plant", "multibody"]),
     ("diverges: 1 mg wedge", None, None, ["--set", "wedge_mass_kg=1e-6", "--plant", "multibody"]),
     ("diverges: caliper 1e11 N/m", None, None, ["--set", "caliper_stiffness_n_per_m=1e11", "--plant", "multibody"]),
 ]
@@ -85,6 +97,106 @@ def bad_input_rows(tmp: Path) -> list[str]:
     return rows
 
 
+#: The earlier, complete content of every target in the hostile cases (checked unchanged after).
+EARLIER = b"RRF2 an earlier complete file\n"
+#: (condition, command line after ``ewb-mj``, file-size limit in bytes or None, signal or None,
+#: environment changes, earlier files placed at targets). ``{ro}`` is a read-only folder.
+HOSTILE = [
+    ("full disk (ulimit -f 64 KiB)", "simulate --scenario step --plant reduced --duration 0.05 --out run",
+     64 * 1024, None, {}, ["run/timeseries.csv", "run/summary.json"]),
+    ("full disk (200 KiB: the series fit, the recording not)",
+     "simulate --scenario step --duration 0.05 --out run --rerun run/r.rrd", 200 * 1024, None, {},
+     ["run/timeseries.csv", "run/summary.json", "run/r.rrd"]),
+    ("full disk (3 KiB: mid-campaign; results.csv keeps its whole rows)",
+     "sweep --scenario step --controller cascaded --duration 0.05 --mu 0.1:0.9:12 --batch-size 1 --out S",
+     3 * 1024, None, {}, []),
+    ("full disk (4 KiB)", "build --root b", 4096, None, {}, []),
+    ("full disk (1 KiB)", "params --template t.toml", 1024, None, {}, ["t.toml"]),
+    ("full disk (64 KiB)", "record-demo --duration 0.05 --out d.rrd", 64 * 1024, None, {}, ["d.rrd"]),
+    ("read-only target", "params --template {ro}/t.toml", None, None, {}, []),
+    ("read-only target", "simulate --scenario step --duration 0.02 --out run --rerun {ro}/r.rrd", None, None, {},
+     ["run/timeseries.csv"]),
+    ("read-only output folder", "simulate --scenario step --plant reduced --out {ro}/run", None, None, {}, []),
+    ("SIGTERM while recording", "simulate --scenario step --duration 10 --out run --rerun run/r.rrd", None,
+     signal.SIGTERM, {}, ["run/timeseries.csv", "run/summary.json", "run/r.rrd"]),
+    ("SIGTERM while recording", "record-demo --duration 5 --out d.rrd", None, signal.SIGTERM, {}, ["d.rrd"]),
+    ("SIGINT while recording", "record-demo --duration 5 --out d.rrd", None, signal.SIGINT, {}, ["d.rrd"]),
+    ("target is a directory", "params --template adir", None, None, {}, []),
+    ("target is a device", "params --template /dev/null", None, None, {}, []),
+    ("truncated recording (half of it)", "view cut.rrd", None, None, {}, []),
+    ("no display for the viewer", "view whole.rrd", None, None, {"DISPLAY": "", "WAYLAND_DISPLAY": ""}, []),
+]
+
+
+def _read_only_folder(tmp: Path) -> str:
+    """A folder in which no file can be made: ``chmod 555``, or ``/sys`` for root (whom
+    permissions do not stop)."""
+    if os.geteuid() != 0:
+        folder = tmp / "ro"
+        folder.mkdir()
+        folder.chmod(0o555)
+        return str(folder)
+    return "/sys"
+
+
+def _hostile_case(cmd: list[str], cwd: Path, fsize: int | None, sig: int | None, env: dict) -> tuple[int, str, float]:
+    """Run one case as a user would: (exit code, stderr, seconds to the end from the start or the signal)."""
+
+    def limit() -> None:
+        if fsize is not None:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
+
+    full_env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]), **env)
+    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj", *cmd], cwd=cwd, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=full_env, preexec_fn=limit)
+    start = time.monotonic()
+    if sig is not None:  # once Rerun is loaded (the recording has begun), and half a second on
+        while proc.poll() is None and "rerun_bindings" not in Path(f"/proc/{proc.pid}/maps").read_text():
+            time.sleep(0.05)
+        time.sleep(0.5)
+        proc.send_signal(sig)
+        start = time.monotonic()
+    _, err = proc.communicate(timeout=300)
+    return proc.returncode, err.strip(), time.monotonic() - start
+
+
+def hostile_rows(tmp: Path) -> list[str]:
+    """One Markdown row per hostile condition: exit code, seconds, the stderr line, the earlier files."""
+    import numpy as np
+    import rerun as rr
+
+    rows = []
+    ro = _read_only_folder(tmp)
+    for i, (condition, command, fsize, sig, env, earlier) in enumerate(HOSTILE):
+        cwd = tmp / f"h{i}"
+        cwd.mkdir()
+        (cwd / "adir").mkdir()
+        for name in earlier:
+            (cwd / name).parent.mkdir(parents=True, exist_ok=True)
+            (cwd / name).write_bytes(EARLIER)
+        if command.startswith("view"):
+            rec = rr.RecordingStream("ewb_mj_faults_table", recording_id="faults-table")
+            stream = rr.binary_stream(rec)
+            for k in range(20):
+                rec.send_columns("signals/x", indexes=[rr.TimeColumn("sim_time", duration=np.arange(500) * 1e-3 + k)],
+                                 columns=rr.Scalars.columns(scalars=np.sin(np.arange(500) + k)))
+            whole = stream.read(flush=True, flush_timeout_sec=10)
+            rec.disconnect()
+            (cwd / "whole.rrd").write_bytes(whole)
+            (cwd / "cut.rrd").write_bytes(whole[:len(whole) // 2])
+        rc, err, seconds = _hostile_case(command.replace("{ro}", ro).split(), cwd, fsize, sig, env)
+        temporaries = [p.name for p in cwd.rglob("*") if ".tmp" in p.name]
+        kept = all((cwd / name).read_bytes() == EARLIER for name in earlier)
+        files = ("byte-identical" if kept else "CHANGED") if earlier else "-"
+        if temporaries:
+            files += f"; temporary files left: {', '.join(temporaries)}"
+        line = err.replace(str(cwd) + "/", "").replace("|", "\\|") if err.count("\n") == 0 else \
+            f"{err.count(chr(10)) + 1} lines"
+        rows.append(f"| {condition} | `ewb-mj {command}` | {rc} | {seconds:.1f} | `{line}` | {files} |")
+        print(rows[-1], flush=True)
+    return rows
+
+
 def _fmt_ms(x: float) -> str:
     return "-" if x is None or not math.isfinite(x) else f"{1e3 * x:.1f}"
 
@@ -113,12 +225,14 @@ def fault_rows() -> list[str]:
 def main_() -> int:
     with tempfile.TemporaryDirectory() as tmp, quiet_warnings():
         bad = bad_input_rows(Path(tmp))
+    with tempfile.TemporaryDirectory() as tmp:
+        hostile = hostile_rows(Path(tmp))
     faults = fault_rows()
     text = "\n".join([
         "# Bad input, divergence and faults",
         "",
         "Produced by `PYTHONPATH=. .venv/bin/python docs/faults_table.py` (every row was run; the tests are",
-        "`tests/test_bad_input.py`, `tests/test_divergence.py`, `tests/test_faults.py`).",
+        "`tests/test_bad_input.py`, `tests/test_divergence.py`, `tests/test_faults.py`, `tests/test_hostile.py`).",
         "",
         "## Bad inputs (`ewb-mj simulate --scenario step ...`)",
         "",
@@ -129,6 +243,22 @@ def main_() -> int:
         "| input | exit | stderr (one line) | written |",
         "|---|---|---|---|",
         *bad,
+        "",
+        "## Hostile conditions (a real `ewb-mj` process each)",
+        "",
+        "A full disk is `ulimit -f` (RLIMIT_FSIZE: a write beyond it fails with EFBIG, as a full disk does",
+        "with ENOSPC). A read-only target is a `chmod 555` folder, or `/sys` when run as root (root ignores",
+        "permissions; `/sys` refuses new files even to root). Signals are sent once the recording has begun.",
+        "Before each case the targets marked held an earlier, complete file; *earlier files* says whether",
+        "they are byte-identical afterwards. Every write is atomic (a temporary file beside the target,",
+        "fsynced, renamed; a run's files all together or none), a recording is encoded in memory and",
+        "written the same way at the end, and no temporary file is left. Seconds: to the end of the command",
+        "from its start, or from the signal. Exit code 2: bad input or the environment; 130 / 143: SIGINT /",
+        "SIGTERM (`tests/test_hostile.py` checks each case).",
+        "",
+        "| condition | command | exit | s | stderr (one line) | earlier files |",
+        "|---|---|---|---|---|---|",
+        *hostile,
         "",
         "## Faults of the brake (`ewb-mj simulate --scenario NAME`, multibody plant, mu = 0.4, forward)",
         "",

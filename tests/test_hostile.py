@@ -118,16 +118,21 @@ def test_full_disk_simulate_rerun_keeps_the_earlier_recording_and_series(warm, t
     assert _untouched(out / "timeseries.csv", out / "summary.json", out / "r.rrd")
 
 
-def test_full_disk_sweep(warm, tmp_path):
+def test_full_disk_sweep_mid_campaign_keeps_whole_rows(warm, tmp_path):
+    # 3 KiB: campaign.json and a few rows of results.csv fit, then a row does not.
     result, seconds = _ewb(["sweep", "--scenario", "step", "--controller", "cascaded", "--duration", "0.05", "--mu",
-                            "0.2:0.4:2", "--out", "S"], tmp_path, fsize_bytes=1024)
-    _assert_clean_failure(result, seconds, tmp_path, codes={2}, needle="File too large")
-    assert not (tmp_path / "S" / "results.csv").exists()
+                            "0.1:0.9:12", "--batch-size", "1", "--out", "S"], tmp_path, fsize_bytes=3 * 1024)
+    _assert_clean_failure(result, seconds, tmp_path, codes={2}, needle="S/results.csv: cannot write (File too large)")
+    text = (tmp_path / "S" / "results.csv").read_text()
+    lines = text.splitlines()
+    assert text.endswith("\n") and 2 <= len(lines) < 13  # the header and the rows that fitted, whole
+    assert all(line.count(",") == lines[0].count(",") for line in lines)
 
 
 def test_full_disk_build(warm, tmp_path):
     result, seconds = _ewb(["build", "--root", "b"], tmp_path, fsize_bytes=4096)
-    _assert_clean_failure(result, seconds, tmp_path, codes={2}, needle="File too large")
+    _assert_clean_failure(result, seconds, tmp_path, codes={2}, needle=".stl: cannot write (File too large)")
+    assert not (tmp_path / "b" / "models").exists()  # the meshes failed: no model refers to them
 
 
 def test_full_disk_params_template(tmp_path):

@@ -119,7 +119,7 @@ def _render(m: mujoco.MjModel, d: mujoco.MjData, path: Path, camera: str, width:
         image = renderer.render()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(image).save(path)
+    _save_image(Image.fromarray(image), path)
     return path
 
 
@@ -138,8 +138,19 @@ def compose_png(path: Path, images: list[Path], captions: list[str]) -> Path:
         x += tile.width
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    out.save(path)
+    _save_image(out, path)
     return path
+
+
+def _save_image(image, path: Path) -> None:
+    """A PIL image as a PNG, written atomically."""
+    import io
+
+    from ewb_mj.files import write_atomic
+
+    buf = io.BytesIO()
+    image.save(buf, format="PNG")
+    write_atomic(path, buf.getvalue())
 
 
 def _quat_xyzw_to_mat(q: np.ndarray) -> np.ndarray:

@@ -406,7 +406,8 @@ def stl_bytes(mesh: trimesh.Trimesh, name: str) -> bytes:
 
 
 def write_meshes(p: BrakeParameters, directory: Path) -> list[Path]:
-    """Write ``<name>.stl`` for every part mesh (binary STL, reproducible byte for byte).
+    """Write ``<name>.stl`` for every part mesh (binary STL, reproducible byte for byte), those
+    that changed together and atomically (:func:`ewb_mj.files.write_files_atomic`).
 
     Parameters
     ----------
@@ -418,13 +419,16 @@ def write_meshes(p: BrakeParameters, directory: Path) -> list[Path]:
     list of Path
         The files written, in the order of ``MESH_NAMES``.
     """
+    from ewb_mj.files import write_files_atomic
+
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    written = []
+    written, changed = [], {}
     for name, mesh in part_meshes(p).items():
         path = directory / f"{name}.stl"
         data = stl_bytes(mesh, name)
-        if not path.exists() or path.read_bytes() != data:
-            path.write_bytes(data)
+        if not path.is_file() or path.read_bytes() != data:
+            changed[path] = data
         written.append(path)
+    write_files_atomic(changed)  # all the changed meshes, or none (a full disk leaves the earlier ones)
     return written

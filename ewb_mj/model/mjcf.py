@@ -447,14 +447,14 @@ def scene_mjcf() -> str:
 
 
 def write_model_files(p: BrakeParameters, root: Path = REPO_ROOT) -> list[Path]:
-    """Write ``models/ewb_caliper.xml``, ``models/scene.xml`` and ``meshes/*.stl``."""
+    """Write ``models/ewb_caliper.xml``, ``models/scene.xml`` and ``meshes/*.stl``, atomically
+    (the meshes first, together; then the two models, together)."""
+    from ewb_mj.files import write_files_atomic
     from ewb_mj.model.meshes import write_meshes
 
-    written = write_meshes(p, root / "meshes")
+    written = write_meshes(p, root / "meshes")  # first: compiling the caliper's MJCF reads them
     models = root / "models"
     models.mkdir(parents=True, exist_ok=True)
-    for name, text in (("ewb_caliper.xml", _caliper_text(p, models)), ("scene.xml", scene_mjcf())):
-        path = models / name
-        path.write_text(text)
-        written.append(path)
-    return written
+    files = {models / "ewb_caliper.xml": _caliper_text(p, models), models / "scene.xml": scene_mjcf()}
+    write_files_atomic(files)
+    return written + list(files)

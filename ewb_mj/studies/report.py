@@ -156,6 +156,13 @@ def _fmt(x: float, spec: str = ".2f") -> str:
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
 
 
+def _save_png(fig, path: Path) -> None:
+    """A figure as a PNG, written atomically."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    write_atomic(path, buf.getvalue())
+
+
 def _plots(results: list[dict], out: Path) -> list[str]:
     import matplotlib
 
@@ -181,7 +188,7 @@ def _plots(results: list[dict], out: Path) -> list[str]:
         ax2.grid(True, which="both", alpha=0.3)
         fig.suptitle(f"Voltage to clamp force, forward, mu = {rep['mu']:g}, {rep['force_n'] / 1e3:g} kN")
         fig.tight_layout()
-        fig.savefig(out / "bode_forward_mu0.4.png", dpi=110)
+        _save_png(fig, out / "bode_forward_mu0.4.png")
         plt.close(fig)
         names.append("bode_forward_mu0.4.png")
     if lin:
@@ -199,7 +206,7 @@ def _plots(results: list[dict], out: Path) -> list[str]:
         ax.legend(fontsize=8)
         ax.grid(True, alpha=0.3)
         fig.tight_layout()
-        fig.savefig(out / "pole_errors.png", dpi=110)
+        _save_png(fig, out / "pole_errors.png")
         plt.close(fig)
         names.append("pole_errors.png")
     closed = [r for r in results if r["kind"] == "closed_loop" and r["effect"] == "baseline" and "_csv" in r]
@@ -228,7 +235,7 @@ def _plots(results: list[dict], out: Path) -> list[str]:
         axes[-1, 0].set_xlabel("t [s]")
         axes[-1, 1].set_xlabel("t [s]")
         fig.tight_layout()
-        fig.savefig(out / "closed_loop_force.png", dpi=110)
+        _save_png(fig, out / "closed_loop_force.png")
         plt.close(fig)
         names.append("closed_loop_force.png")
     summary = summarise(results)
@@ -246,7 +253,7 @@ def _plots(results: list[dict], out: Path) -> list[str]:
         ax.set_xlabel("fit of the reduced model to the multibody model [%]")
         ax.legend(fontsize=8, loc="lower left")
         fig.tight_layout()
-        fig.savefig(out / "nonlinearity_fit.png", dpi=110)
+        _save_png(fig, out / "nonlinearity_fit.png")
         plt.close(fig)
         names.append("nonlinearity_fit.png")
     return names

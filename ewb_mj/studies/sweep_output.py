@@ -3,6 +3,7 @@ campaign resumes), ``campaign.json`` (what the results belong to) and the robust
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -93,11 +94,23 @@ class ResultsFile:
         new = [r for r in rows if int(r["case_id"]) not in self.rows]
         if not new:
             return 0
-        text = "".join(_line(r, self.columns) for r in new)
-        with open(self.path, "a") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+        data = "".join(_line(r, self.columns) for r in new).encode("utf-8")
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        try:
+            size = os.fstat(fd).st_size
+            try:
+                view = memoryview(data)
+                while view:  # unbuffered: nothing is left to be written later, at close
+                    view = view[os.write(fd, view):]
+                os.fsync(fd)
+            except BaseException:  # a full disk or an interrupt mid-row: back to the complete rows
+                with contextlib.suppress(OSError):
+                    os.ftruncate(fd, size)
+                raise
+        except OSError as exc:
+            raise OSError(exc.errno, f"cannot write ({exc.strerror})", str(self.path)) from None
+        finally:
+            os.close(fd)
         for r in new:
             self.rows[int(r["case_id"])] = next(csv.reader([_line(r, self.columns)]))
         return len(new)
