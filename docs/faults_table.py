@@ -192,7 +192,8 @@ def hostile_rows(tmp: Path) -> list[str]:
             files += f"; temporary files left: {', '.join(temporaries)}"
         line = err.replace(str(cwd) + "/", "").replace("|", "\\|") if err.count("\n") == 0 else \
             f"{err.count(chr(10)) + 1} lines"
-        rows.append(f"| {condition} | `ewb-mj {command}` | {rc} | {seconds:.1f} | `{line}` | {files} |")
+        code = f"`` {line} ``" if "`" in line else f"`{line}`"
+        rows.append(f"| {condition} | `ewb-mj {command}` | {rc} | {seconds:.1f} | {code} | {files} |")
         print(rows[-1], flush=True)
     return rows
 
