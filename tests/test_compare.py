@@ -132,7 +132,7 @@ def test_demand_file_with_extra_columns_and_names(tmp_path, capsys):
     assert demand[0.01] == 0.0 and demand[0.05] == 4000.0  # the file's profile, by its own names
     rc, err = run_main(["simulate", "--scenario", "step", "--demand-file", str(path), "--out", str(tmp_path / "n")],
                        capsys)
-    assert rc == 2 and "no column 't_s'" in err and "--columns" in err, err
+    assert rc == 2 and "no column 't_s'" in err and "--demand-columns" in err, err
 
 
 def test_held_demand_profile_is_a_backward_hold():

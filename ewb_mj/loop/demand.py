@@ -86,7 +86,7 @@ def parse_column_map(text: str | None, option: str = "--columns") -> dict[str, s
 
 
 def read_columns_csv(path: str | Path, columns: dict[str, str], force_range_n: float,
-                     what: str = "demand file") -> dict[str, np.ndarray]:
+                     what: str = "demand file", option: str = "--columns") -> dict[str, np.ndarray]:
     """Read the mapped columns of a CSV file (others are ignored) and validate them.
 
     Parameters
@@ -96,6 +96,7 @@ def read_columns_csv(path: str | Path, columns: dict[str, str], force_range_n: f
     force_range_n : the actuator's force range, N (demands lie in [0, it], forces in
         [-0.1, 1.5] times it).
     what : what the file is, for the messages.
+    option : the command-line option that maps the columns, for the messages.
 
     Returns
     -------
@@ -124,7 +125,7 @@ def read_columns_csv(path: str | Path, columns: dict[str, str], force_range_n: f
     for role, name in columns.items():
         if name not in names:
             raise DemandFileError(f"{where_header}: no column {name!r} ({ROLES[role][2]}); the header has "
-                                  f"{', '.join(names)[:200]} (map the columns with --columns ROLE=COLUMN)")
+                                  f"{', '.join(names)[:200]} (map the columns with {option} ROLE=COLUMN)")
         position[role] = names.index(name)
     rows = lines[1:]
     if not rows:
@@ -181,7 +182,7 @@ def read_demand_csv(path: str | Path, force_range_n: float, columns: dict[str, s
     """
     mapping = {"demand": ROLES["demand"][0], **(columns or {})}
     mapping = {role: name for role, name in mapping.items() if role in ("t", "demand")}
-    data = read_columns_csv(path, mapping, force_range_n)
+    data = read_columns_csv(path, mapping, force_range_n, option="--demand-columns")
     return Profile(tuple(data["t"].tolist()), tuple(data["demand"].tolist()))
 
 
