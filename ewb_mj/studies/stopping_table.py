@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import io
 import math
-import multiprocessing
 from collections.abc import Callable, Iterable
 
 import numpy as np
 
 from ewb_mj.loop.scenarios import build_scenario
 from ewb_mj.model.params import BrakeParameters
+from ewb_mj.studies.processes import map_in_processes
 from ewb_mj.studies.stopping import stopping_metrics
 
 __all__ = ["stopping_cases", "run_stopping_table", "table_markdown", "plot_stops", "PLOT_CASES"]
@@ -78,39 +78,22 @@ def run_stopping_table(params: BrakeParameters, cases: list[dict], workers: int 
                        progress: Callable[[Iterable, int], Iterable] | None = None) -> tuple[list[dict], dict]:
     """Run the cases (longest first, ``workers`` processes); rows in case order and the series
     of the plotted stops, keyed ``(brake, surface, abs)``."""
-    wrap = progress or (lambda it, total: it)
     keep = {(b, a) for b, a in PLOT_CASES}
     first_plant = next((c["plant"] for c in cases if c["lag_s"] is None), None)
     items = [(params, c, (c["brake"], c["abs"]) in keep and c["surface"] in ("dry", "ice")
               and c["plant"] in (first_plant, "-")) for c in cases]
-    cost = {"ice": 40.0, "snow": 10.0, "wet": 2.0}
-    order = sorted(range(len(items)), key=lambda i: -(cost.get(cases[i]["surface"], 1.0)
-                                                       * (0.01 if cases[i]["lag_s"] is not None else 1.0)
-                                                       * (1.5 if cases[i]["plant"] == "mujoco" else 1.0)))
-    done: dict[int, tuple[dict, dict | None]] = {}
-    if workers <= 1:
-        for i in wrap(order, len(order)):
-            done[i] = _run_case(items[i])
-    else:
-        pool = multiprocessing.get_context("fork").Pool(processes=workers)
-        try:
-            results = pool.imap_unordered(_indexed, [(i, items[i]) for i in order])
-            for i, result in wrap(results, len(order)):
-                done[i] = result
-            pool.close()
-        except BaseException:
-            pool.terminate()
-            raise
-        finally:
-            pool.join()
+    weights = {"ice": 40.0, "snow": 10.0, "wet": 2.0}
+
+    def cost(item) -> float:
+        case = item[1]
+        return (weights.get(case["surface"], 1.0) * (0.01 if case["lag_s"] is not None else 1.0)
+                * (1.5 if case["plant"] == "mujoco" else 1.0))
+
+    done = map_in_processes(_run_case, items, workers, cost=cost, progress=progress)
     rows = [done[i][0] for i in range(len(cases))]
     series = {(cases[i]["brake"], cases[i]["surface"], cases[i]["abs"]): done[i][1]
               for i in range(len(cases)) if done[i][1] is not None}
     return rows, series
-
-
-def _indexed(item):
-    return item[0], _run_case(item[1])
 
 
 def _cell(x, spec: str) -> str:
@@ -161,7 +144,8 @@ def plot_stops(series: dict, speed_kmh: float) -> bytes:
         axes[1, col].set_ylabel("wheel slip")
         axes[2, col].set_ylabel("clamp force [kN]")
         axes[2, col].set_xlabel("distance [m]")
-        axes[0, col].legend(fontsize=8)
+        if axes[0, col].lines:
+            axes[0, col].legend(fontsize=8)
         for ax in axes[:, col]:
             ax.grid(alpha=0.3)
     fig.tight_layout()

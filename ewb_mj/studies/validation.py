@@ -24,7 +24,6 @@ case is seeded, so two runs give identical metrics.
 from __future__ import annotations
 
 import math
-import multiprocessing
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
@@ -39,6 +38,7 @@ from ewb_mj.model.reduced import max_holdable_force_n, reduced_model
 from ewb_mj.plants.multibody import SimulationDiverged
 from ewb_mj.studies.linearise import SCREW_BRANCHES, linearise_multibody, screw_branch_efficiency
 from ewb_mj.studies.metrics import fit_percent, timeseries_csv
+from ewb_mj.studies.processes import map_in_processes
 
 __all__ = ["ValidationConfig", "quick_config", "full_config", "fit_percent", "run_validation",
            "compare_linearisation", "open_loop_chirp", "closed_loop_case", "frequency_response"]
@@ -330,10 +330,6 @@ def _cases(p: BrakeParameters, cfg: ValidationConfig) -> list[tuple[str, tuple, 
     return cases
 
 
-def _run_indexed(item: tuple[int, tuple[str, tuple, dict]]) -> tuple[int, list[dict]]:
-    return item[0], _run_case(item[1])
-
-
 def _run_case(item: tuple[str, tuple, dict]) -> list[dict]:
     name, args, kwargs = item
     func = {"compare_linearisation": compare_linearisation, "open_loop_chirp": open_loop_chirp,
@@ -347,29 +343,15 @@ def run_validation(p: BrakeParameters, cfg: ValidationConfig, progress: Callable
     """Run every case (in worker processes) and return the results in case order."""
     cases = _cases(p, cfg)
     n_workers = cfg.workers if workers is None else workers
-    wrap = progress or (lambda it, **_: it)
-    results: list[dict] = []
-    if n_workers <= 1:
-        for item in wrap(cases, total=len(cases)):
-            results.extend(_run_case(item))
-        return results
-    # Longest cases first for a balanced pool; results are put back in case order.
+    # Longest cases first for a balanced pool; results come back in case order.
     cost = {"compare_linearisation": 1.0, "open_loop_chirp": 3.0, "closed_loop_case": 8.0}
-    order = sorted(range(len(cases)), key=lambda i: -cost[cases[i][0]] * (2.5 if "stop" in cases[i][1] else 1.0))
-    done: dict[int, list[dict]] = {}
-    pool = multiprocessing.get_context("fork").Pool(processes=n_workers)
-    try:
-        items = [(i, cases[i]) for i in order]
-        for i, rows in wrap(pool.imap_unordered(_run_indexed, items), total=len(cases)):
-            done[i] = rows
-        pool.close()
-    except BaseException:
-        # An interrupt (SIGINT/SIGTERM) or a failed case: stop the workers now
-        # rather than after the whole queue; nothing has been written yet.
-        pool.terminate()
-        raise
-    finally:
-        pool.join()
-    for i in range(len(cases)):
-        results.extend(done[i])
+
+    def weight(case) -> float:
+        return cost[case[0]] * (2.5 if "stop" in case[1] else 1.0)
+
+    wrap = (lambda iterable, total: progress(iterable, total=total)) if progress else None
+    results: list[dict] = []
+    for rows in map_in_processes(_run_case, cases, n_workers, cost=weight if n_workers > 1 else None,
+                                 progress=wrap):
+        results.extend(rows)
     return results
