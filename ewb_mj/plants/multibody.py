@@ -49,7 +49,7 @@ from ewb_mj.plants.kernels import (
     plant_config,
     plant_index,
 )
-from ewb_mj.plants.vehicle import QuarterCar, VehicleLog, book_tyre_step, tyre_linearisation
+from ewb_mj.plants.vehicle import QuarterCar, VehicleLog, tyre_linearisation
 
 __all__ = ["MujocoPlant", "compile_model", "DISC_MODES", "ModelFileError", "SimulationDiverged", "quiet_warnings"]
 
@@ -303,8 +303,10 @@ class MujocoPlant(BrakePlant):
 
     def _tyre_after_step(self, b: int, g: float, c: float) -> None:
         d = self.data[b]
-        book_tyre_step(self.vehicle.values[b], self.car, g, c, d.qvel[self._vehicle_dof], d.qvel[self._disc_dof],
-                       pad_friction_torque_nm(d.qfrc_constraint, d.qfrc_passive, self._index), self.control_period_s)
+        v, w = d.qvel[self._vehicle_dof], d.qvel[self._disc_dof]
+        force = g - c * (v - w * self.car.wheel_radius_m)  # what acted, at the step's end velocities
+        torque = pad_friction_torque_nm(d.qfrc_constraint, d.qfrc_passive, self._index)
+        self.vehicle.after_step(b, v, w, force, torque, self.control_period_s)
 
     def _advance_through_bindings(self, b: int, motor_voltage_v: float) -> None:
         """:func:`~ewb_mj.plants.kernels.advance_caliper` with ``mujoco.mj_step`` of the bindings:
