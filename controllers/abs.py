@@ -56,7 +56,6 @@ class AbsOptions(NamedTuple):
     reference_speed_m_s: float = 27.8
     off_speed_m_s: float = 1.0
     slip_speed_floor_m_s: float = 0.5
-    cycle_slip: float = 0.2  # a slip excursion above this counts one ABS cycle
     released_force_n: float = 50.0  # the ABS's force below this: released (ice needs some 500 N)
     rolling_acceleration_m_s2: float = 2.0  # a released wheel slower than this has spun up: it rolls with the car
     rolling_time_s: float = 0.02  # ... for this long
@@ -80,8 +79,6 @@ class AbsState(NamedTuple):
     integral_n: np.ndarray
     slip_estimate: np.ndarray
     building: np.ndarray  # 1.0 until the slip first reaches its target
-    cycles: np.ndarray  # slip excursions above cycle_slip so far
-    above: np.ndarray  # 1.0 while above cycle_slip
     last_wheel_m_s: np.ndarray  # the last wheel reading, |omega| R
     rolling_s: np.ndarray  # how long the released wheel's acceleration has stayed small, s
 
@@ -130,10 +127,6 @@ def abs_step(o, state, wheel_radius_m, dt_s, driver_demand_n, wheel_speed_rad_s,
         state.integral_n[b] = min(max(state.integral_n[b] + step * dt_s, 0.0), driver)
         proportional = 0.0 if building else o.proportional_n * scale * error
         regulated = min(max(state.integral_n[b] - proportional, 0.0), driver)
-        above = slip > o.cycle_slip
-        if above and state.above[b] == 0.0:
-            state.cycles[b] += 1.0
-        state.above[b] = 1.0 if above else 0.0
         demand_n[b] = regulated if est > o.off_speed_m_s else driver
 
 

@@ -44,7 +44,8 @@ from ewb_mj.plants.sensors import SensorConfig, sensor_readings
 
 __all__ = ["RecordedRow", "COLUMNS", "write_row", "LoopIndex", "CaliperLaw", "PowerConfig", "ClosedLoopRun",
            "MultibodyRun", "ReducedRun", "FaultSchedule", "PlantSignals", "NativeParts", "measurement_arrays",
-           "run_steps", "DIVERGED", "prepare_plant", "advance_plant", "plant_signals", "shape_demand", "record_plant"]
+           "run_steps", "DIVERGED", "FORCE_BEYOND_LIMIT", "prepare_plant", "advance_plant", "plant_signals",
+           "shape_demand", "record_plant"]
 
 
 class RecordedRow(NamedTuple):
@@ -211,6 +212,7 @@ class ClosedLoopRun(NamedTuple):
     hold_state: HoldState
     hold_config: HoldConfig
     plant: MultibodyRun | ReducedRun
+    force_limit_n: float  # a clamp force beyond it ends the run (ewb_mj.plants.divergence.force_limit_n), N
 
 
 class NativeParts(NamedTuple):
@@ -247,6 +249,8 @@ _caliper_spring_force_n = numba.njit(cache=True, inline="always")(caliper_spring
 
 #: :func:`run_steps` status: the last step done diverged.
 DIVERGED = 1
+#: :func:`run_steps` status: the last step's clamp force passed ``force_limit_n``.
+FORCE_BEYOND_LIMIT = 2
 
 
 # --- the plants' steps, chosen by the type of the run's plant part (compile time) ----------
@@ -417,7 +421,8 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
     bridge's voltage limit, the plant's period (:func:`advance_plant`), the sensors (with the
     faults' frozen readings and noise) and, every ``record_every`` steps, a
     :class:`RecordedRow`. Returns ``(steps done, next row, status, last voltage)``; status
-    :data:`DIVERGED`: diverged in the last step done.
+    :data:`DIVERGED`: diverged in the last step done, :data:`FORCE_BEYOND_LIMIT`: its clamp
+    force passed ``run.force_limit_n``.
     """
     reading, faults, plant = run.reading, run.faults, run.plant
     force_r, angle_r, current_r, direction_r = reading[0, 0:1], reading[1, 0:1], reading[2, 0:1], reading[3, 0:1]
@@ -451,6 +456,8 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
         if status != 0:
             return i + 1, row, status, u
         s = plant_signals(plant, k, mu)
+        if not abs(s.clamp_force_n) <= run.force_limit_n:
+            return i + 1, row, FORCE_BEYOND_LIMIT, u
         true_force[0] = s.clamp_force_n
         true_angle[0] = s.motor_angle_rad
         true_current[0] = s.motor_current_a

@@ -116,8 +116,8 @@ class StateFeedbackArrays(NamedTuple):
 
 #: Rows of the controller's float state array (shape (len, B)).
 SF_ROWS = ("direction_sign", "reference_n", "reference_rate_n_s", "force_integral_n_s", "pi_integral_n",
-           "command", "regulated_reference_n")
-_SIGN, _REF, _REF_RATE, _Z, _PI, _U, _REGULATED = range(7)
+           "command", "regulated_reference_n", "force_reading_sum_n", "force_readings")
+_SIGN, _REF, _REF_RATE, _Z, _PI, _U, _REGULATED, _FORCE_SUM, _FORCE_COUNT = range(9)
 #: Column of the estimated motor speed in the filter's state (the paper's x = (x_W, v_W, theta_M, omega_M, i_M)).
 _MOTOR_SPEED = 3
 
@@ -152,8 +152,9 @@ def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a,
 
     Every base sample: the wheel's direction, the trajectory generator, the comfort
     shaping and the diagnosis against the shaped reference. Every ``decimation``
-    samples: the filter-form Kalman step (in degraded mode, once the force reading is
-    found frozen, on the filter's own force prediction), the regulator
+    samples: the filter-form Kalman step on the mean of the force readings since the
+    last regulator sample (in degraded mode, once the force reading is found frozen,
+    on the filter's own force prediction), the regulator
     ``u = a0 + a1 F_ref - K x_hat - k_i z``, the limiter and the conditional
     integrators. With a current loop (hybrid) the command is a current demand and the
     PI current loop turns it into the voltage every base sample.
@@ -186,6 +187,12 @@ def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a,
         tg_diagnose_member(tg, b, t_s, r, force_n[b])
         flag_log[b] = tg.diagnosis_flag[b]
         time_log[b] = tg.diagnosis_time_s[b]
+        # The force sensor is read every base sample; a slower regulator takes the mean of
+        # the readings since its last sample (a boxcar decimation filter, the WCU's
+        # anti-alias filter): taking one reading in ``decimation`` would alias the sensor's
+        # noise into the command undamped. With decimation 1 it is the reading itself.
+        rows[_FORCE_SUM, b] += force_n[b]
+        rows[_FORCE_COUNT, b] += 1.0
         if regulate:
             # Degraded mode once the diagnosis has found the force reading frozen (a stuck
             # sensor): the filter replaces the reading by its own prediction and the force
@@ -196,7 +203,10 @@ def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a,
             bd, bp, c_vec, k_vec, c0, ed = g.bd, g.bp, g.c_vec, g.k_vec, g.c0, g.ed
             ki, a0, a1, f0 = g.ki, g.a0, g.a1, g.f0
             u_old = rows[_U, b]
-            y0, y1, y2 = force_n[b], angle_rad[b], current_a[b]
+            y0 = rows[_FORCE_SUM, b] / rows[_FORCE_COUNT, b]
+            y1, y2 = angle_rad[b], current_a[b]
+            rows[_FORCE_SUM, b] = 0.0
+            rows[_FORCE_COUNT, b] = 0.0
             f_meas = y0
             if failed:
                 f_pred = f0
@@ -328,7 +338,7 @@ class StateFeedbackController(BrakeController):
         super().reset(batch_size)
         b = self.batch_size
         self.trajectory.reset(b)
-        #: The float states (rows :data:`SF_ROWS`), shape (7, B).
+        #: The float states (rows :data:`SF_ROWS`), shape (9, B).
         self._rows = np.zeros((len(SF_ROWS), b))
         self._rows[_SIGN] = 1.0
         self._x_hat = np.zeros((b, self.designs[1].Ad.shape[0]))

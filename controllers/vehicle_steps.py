@@ -25,6 +25,7 @@ from ewb_mj.controllers.closed_loop import (
     DIVERGED,
     MultibodyRun,
     ReducedRun,
+    _is,
     advance_plant,
     plant_signals,
     prepare_plant,
@@ -36,7 +37,14 @@ from ewb_mj.controllers.closed_loop import (
     shape_demand,
 )
 from ewb_mj.plants.kernels import pad_friction_torque_nm
-from ewb_mj.plants.vehicle import QuarterCar, book_step, reduced_wheel_step, tyre_linearisation
+from ewb_mj.plants.vehicle import (
+    QuarterCar,
+    book_step,
+    book_tyre_step,
+    reduced_wheel_step,
+    tyre_linearisation,
+    wheel_speed_reading,
+)
 
 __all__ = ["VehicleRun", "VehicleMultibodyRun", "VehicleReducedRun"]
 
@@ -79,10 +87,6 @@ class VehicleReducedRun(NamedTuple):
     brake_torque_nm: np.ndarray  # (1,) the pads' torque of the last step (the plant's, updated)
 
 
-def _is(numba_type, cls) -> bool:
-    return getattr(numba_type, "instance_class", None) is cls
-
-
 @numba.njit(cache=True, inline="always")
 def _abs_demand(vehicle, wheel_speed_rad_s, demand):  # pragma: no cover
     """The ABS on the driver's demand in ``demand[0]`` (or the driver's demand without it)."""
@@ -90,7 +94,7 @@ def _abs_demand(vehicle, wheel_speed_rad_s, demand):  # pragma: no cover
     if vehicle.abs_on:
         io = vehicle.abs_io
         io[0] = demand[0]
-        io[1] = wheel_speed_rad_s if abs(wheel_speed_rad_s) >= vehicle.wheel_threshold_rad_s else 0.0
+        io[1] = wheel_speed_reading(wheel_speed_rad_s, vehicle.wheel_threshold_rad_s)
         io[2] = vehicle.motion[1] + vehicle.accelerometer_bias_m_s2
         abs_step(vehicle.abs_options, vehicle.abs_state, vehicle.car.wheel_radius_m, vehicle.dt_s, io[0:1], io[1:2],
                  io[2:3], io[3:4])
@@ -164,9 +168,8 @@ def _advance_plant(plant, k, motor_voltage_v, mu):
                 return status
             base, vehicle = plant.base, plant.vehicle
             v, w = base.qvel[plant.vehicle_dof], base.qvel[base.state_index.disc_v]
-            force = plant.tyre[0] - plant.tyre[1] * (v - w * vehicle.car.wheel_radius_m)
-            torque = pad_friction_torque_nm(base.qfrc_constraint, base.qfrc_passive, base.index)
-            book_step(vehicle.log, vehicle.car, v, w, force, torque, vehicle.dt_s)
+            book_tyre_step(vehicle.log, vehicle.car, plant.tyre[0], plant.tyre[1], v, w,
+                           pad_friction_torque_nm(base.qfrc_constraint, base.qfrc_passive, base.index), vehicle.dt_s)
             _after_motion(vehicle, v)
             return 0
         return impl

@@ -64,6 +64,11 @@ BAD_INPUTS = [
     ("timestep not dividing 1e-4 s", None, None, ["--set", "timestep_s=3e-5", "--plant", "multibody"]),
     ("diverges: 1 mg wedge", None, None, ["--set", "wedge_mass_kg=1e-6", "--plant", "multibody"]),
     ("diverges: caliper 1e11 N/m", None, None, ["--set", "caliper_stiffness_n_per_m=1e11", "--plant", "multibody"]),
+    ("runs away: 30 kN backward at mu = 1 (hold limit 24.9 kN)", None, None,
+     ["--demand", "30000", "--mu", "1", "--direction", "backward", "--controller", "state-feedback", "--duration",
+      "0.3"]),
+    ("passes the sensor's range: 9 kN sensor, 9 kN demand", None, None,
+     ["--demand", "9000", "--set", "force_sensor_range_n=9000", "--controller", "cascaded"]),
 ]
 
 
@@ -125,6 +130,9 @@ HOSTILE = [
     ("target is a device", "params --template /dev/null", None, None, {}, []),
     ("truncated recording (half of it)", "view cut.rrd", None, None, {}, []),
     ("no display for the viewer", "view whole.rrd", None, None, {"DISPLAY": "", "WAYLAND_DISPLAY": ""}, []),
+    ("a Dask scheduler where nothing listens",
+     "sweep --scenario step --controller cascaded --duration 0.05 --mu 0.2:0.4:2 --backend dask "
+     "--scheduler tcp://127.0.0.1:9 --out S", None, None, {}, []),
 ]
 
 
@@ -206,7 +214,7 @@ def fault_rows() -> list[str]:
     """One Markdown row per fault scenario and controller."""
     p = nominal_parameters()
     rows = []
-    for controller in ("cascaded", "state-feedback"):
+    for controller in ("cascaded", "state-feedback", "hybrid"):
         for name in FAULT_SCENARIO_NAMES:
             scenario = build_scenario(name, p)
             ctl = make_controller(controller, p, **dict(scenario.controller_options))
@@ -237,9 +245,14 @@ def main_() -> int:
         "",
         "## Bad inputs (`ewb-mj simulate --scenario step ...`)",
         "",
-        "Exit code 2: refused before anything runs, nothing written. Exit code 3: the multibody simulation",
-        "diverged; the series so far is written as `timeseries.partial.csv` and `summary.json` says",
-        '`"complete": false` with the reason.',
+        "Exit code 2: refused before anything runs, nothing written. Exit code 3: the simulation diverged",
+        "(a non-finite state, a MuJoCo warning, a contact penetration beyond 0.1 mm, or a clamp force beyond",
+        "three sensor ranges, checked every control period on both plants); the series so far is written as",
+        '`timeseries.partial.csv` and `summary.json` says `"complete": false` with the reason. A demand beyond',
+        "the motor's hold limit (`ewb-mj statics`) lets the self-energising wedge run away; the message says so.",
+        "Exit code 3 with the whole series: the true clamp force passed the force sensor's range, where the",
+        "sensor reads full scale and the controller no longer sees the force (`summary.json`:",
+        "`force_sensor_range`, when, peak, how long).",
         "",
         "| input | exit | stderr (one line) | written |",
         "|---|---|---|---|",
@@ -260,6 +273,18 @@ def main_() -> int:
         "| condition | command | exit | s | stderr (one line) | earlier files |",
         "|---|---|---|---|---|---|",
         *hostile,
+        "",
+        "## Recordings",
+        "",
+        "Same inputs and seed give byte-identical `timeseries.csv`, `summary.json` and sweep results. A",
+        "`.rrd` recording of the same run does not: Rerun stamps the recording with a random recording id,",
+        "every chunk and row with an id made of the wall-clock time and a random counter (TUIDs), cuts",
+        "chunks at wall-clock intervals (so their boundaries and compressed lengths differ), and stores the",
+        "wall-clock start time as a property. None of these can be set through the SDK. What the",
+        "recording shows is identical: `ewb_mj.viz.readback.recording_content_sha256(path)` hashes every",
+        "entity, component column and value at its simulated time, leaving out exactly those ids, the",
+        "chunking and the start time, and two recordings of one run give the same digest",
+        "(`tests/test_rerun.py`); another seed gives another (the recorded sensor noise).",
         "",
         "## Faults of the brake (`ewb-mj simulate --scenario NAME`, multibody plant, mu = 0.4, forward)",
         "",

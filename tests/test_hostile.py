@@ -411,3 +411,88 @@ def test_resource_limits_are_one_line(monkeypatch, capsys, error, code, needle):
     monkeypatch.setattr(params_command, "run", boom)
     rc, err = run_main(["params"], capsys)
     assert rc == code and len(err.strip().splitlines()) == 1 and needle in err and "Traceback" not in err, err
+
+
+# --- a clamp force the sensor cannot see ------------------------------------------------------------
+@pytest.mark.parametrize("plant", ["reduced", "multibody"])
+def test_a_demand_beyond_the_hold_limit_runs_away_and_is_a_divergence_on_both_plants(tmp_path, capsys, plant):
+    """30 kN backward at mu = 1 is beyond what the 12 V motor holds (ewb-mj statics: hold limit
+    about 25 kN): the self-energising wedge pulls itself in. The reduced plant (linear, no end of
+    travel) used to reach 3e15 N with exit 0; now every period's force check ends it at three
+    sensor ranges, exit 3, with the cause."""
+    from ewb_mj.model.params import BrakeParameters
+    from ewb_mj.model.reduced import max_holdable_force_n
+    from ewb_mj.plants.divergence import force_limit_n
+
+    p = BrakeParameters()
+    assert max_holdable_force_n(p, 1.0, "backward") < 30e3  # the oracle: beyond the envelope
+    out = tmp_path / "o"
+    rc, err = run_main(["simulate", "--scenario", "step", "--demand", "30000", "--mu", "1", "--direction",
+                        "backward", "--plant", plant, "--controller", "state-feedback", "--out", str(out),
+                        "--no-progress"], capsys)
+    assert rc == 3 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "beyond the envelope" in err and "force_sensor_range_n" in err
+    import json
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is False and "clamp force" in summary["diverged"]["what"]
+    import numpy as np
+
+    partial = np.genfromtxt(out / "timeseries.partial.csv", delimiter=",", names=True)
+    # Stopped in the first period beyond the bound: every recorded row is within it.
+    assert np.max(np.abs(partial["clamp_force_n"])) <= force_limit_n(p.force_sensor_range_n)
+
+
+def test_both_loops_stop_a_runaway_in_the_same_period(params):
+    from ewb_mj.controllers import make_controller
+    from ewb_mj.loop.runner import make_plant, run_closed_loop
+    from ewb_mj.loop.scenarios import build_scenario
+    from ewb_mj.plants.divergence import SimulationDiverged
+
+    scenario = build_scenario("step", params, mu=1.0, direction="backward", demand_n=30e3, duration_s=0.3)
+    times = []
+    for native in (True, False):
+        with pytest.raises(SimulationDiverged) as info:
+            run_closed_loop(make_plant("linear", params, scenario), make_controller("cascaded", params), scenario,
+                            native=native)
+        assert "clamp force" in info.value.what
+        times.append(info.value.time_s)
+    assert times[0] == pytest.approx(times[1], abs=1e-9)
+
+
+def test_a_clamp_force_beyond_the_sensor_range_is_diagnosed(tmp_path, capsys):
+    """A 9 kN sensor and a 9 kN demand: the cascade's overshoot passes the range, where the
+    sensor reads full scale (the controller sees at most 9 kN and pushes on). Exit 3 with one
+    line; the summary says when and how far."""
+    import json
+
+    import numpy as np
+
+    out = tmp_path / "o"
+    rc, err = run_main(["simulate", "--scenario", "step", "--demand", "9000", "--set", "force_sensor_range_n=9000",
+                        "--plant", "reduced", "--controller", "cascaded", "--out", str(out), "--no-progress"], capsys)
+    assert rc == 3 and len(err.strip().splitlines()) == 1 and "sensor's range of 9 kN" in err, err
+    summary = json.loads((out / "summary.json").read_text())
+    series = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    r = summary["force_sensor_range"]
+    assert r["beyond_range"] and np.max(series["clamp_force_n"]) > 9000.0
+    assert np.max(series["clamp_force_measured_n"]) <= 9000.0  # the reading never shows it
+    first = series["t_s"][np.argmax(series["clamp_force_n"] > 9000.0)]
+    assert r["first_beyond_s"] == pytest.approx(first)
+    # The nominal sensor (90 kN) sees the same run whole: exit 0, not beyond.
+    rc, err = run_main(["simulate", "--scenario", "step", "--demand", "9000", "--plant", "reduced",
+                        "--controller", "cascaded", "--out", str(tmp_path / "n"), "--no-progress"], capsys)
+    assert rc == 0, err
+    assert json.loads((tmp_path / "n" / "summary.json").read_text())["force_sensor_range"]["beyond_range"] is False
+
+
+@pytest.mark.parametrize("address, needle", [("tcp://127.0.0.1:9", "no Dask scheduler answered"),
+                                             ("nonsense::", "not a scheduler address")])
+def test_a_scheduler_that_does_not_answer_is_one_line_and_writes_nothing(tmp_path, address, needle):
+    """Port 9 (discard) has no listener here: distributed retries for its timeout and used to end
+    in a 51-line traceback; now one line within the stated 10 s (plus start-up), nothing written."""
+    out = tmp_path / "S"
+    result, seconds = _ewb(["sweep", "--scenario", "step", "--controller", "cascaded", "--duration", "0.05", "--mu",
+                            "0.2:0.4:2", "--backend", "dask", "--scheduler", address, "--out", str(out)], tmp_path)
+    line = _assert_clean_failure(result, seconds, tmp_path, codes={2}, needle=needle)
+    assert address in line and not out.exists()

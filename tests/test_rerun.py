@@ -239,3 +239,24 @@ def test_view_without_a_display_is_one_line_exit_2(tmp_path: Path, capsys: pytes
     assert main(["view", str(out)]) == 2
     err = capsys.readouterr().err
     assert "no display" in err and len(err.strip().splitlines()) == 1
+
+
+def test_recordings_of_the_same_run_show_the_same_content(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Same run, same seed: the recordings' content (every entity, column and value at its
+    time) is the same, though Rerun's ids make the bytes differ (README: which bytes). Another
+    seed draws other sensor noise, which the recorded measured force shows."""
+    from ewb_mj.viz.readback import read_scalars, recording_content_sha256
+
+    digests, files = [], []
+    for i, seed in enumerate((7, 7, 8)):
+        out = tmp_path / f"run{i}"
+        rrd = tmp_path / f"r{i}.rrd"
+        assert main(["simulate", "--scenario", "step", "--duration", "0.06", "--seed", str(seed), "--out", str(out),
+                     "--rerun", str(rrd), "--no-progress"]) == 0
+        digests.append(recording_content_sha256(rrd))
+        files.append(rrd)
+    capsys.readouterr()
+    assert digests[0] == digests[1] and digests[0] != digests[2]
+    t0, f0 = read_scalars(files[0], "signals/clamp_force_measured_n")
+    t2, f2 = read_scalars(files[2], "signals/clamp_force_measured_n")
+    assert t0.size > 10 and np.array_equal(t0, t2) and not np.array_equal(f0, f2)

@@ -107,3 +107,53 @@ def test_stuck_sensor_raises_the_diagnosis_within_50_ms(params):
     fault_s = scenario.faults[0].time_s
     raised = series["diagnosis_time_s"][0]
     assert np.isfinite(raised) and 0.0 <= raised - fault_s <= 0.050
+
+
+def test_a_slow_regulator_sees_the_mean_of_the_force_readings_since_its_last_sample(params):
+    """The hybrid's 1 ms regulator reads the 10 kHz force sensor through a boxcar decimation
+    filter: two reading sequences with the same mean in every 1 ms window give the same
+    commands at every regulator sample, while a sequence with another mean does not."""
+    from ewb_mj.plants.sensors import Measurement
+
+    rng = np.random.default_rng(3)
+    n, decimation = 200, 10
+    # Small readings against a small demand: the command stays inside its limits.
+    base = 20.0 + 10.0 * np.sin(np.arange(n) / 30.0)
+    noise = rng.normal(0.0, 20.0, n)
+    # Remove the noise's window means, windows as the regulator takes them: sample 0 alone,
+    # then samples 1..10, 11..20, ...
+    zero_mean = noise.copy()
+    zero_mean[0] = 0.0
+    for start in range(1, n, decimation):
+        zero_mean[start:start + decimation] -= zero_mean[start:start + decimation].mean()
+    other_mean = base + np.where(np.arange(n) % decimation == 3, 30.0, 0.0)
+    commands = []
+    for readings in (base, base + zero_mean, other_mean):
+        controller = make_controller("hybrid", params)
+        assert controller.decimation == decimation
+        controller.reset(1)
+        u = []
+        for k in range(n):
+            m = Measurement(np.array([readings[k]]), np.array([0.0]), np.array([0.0]), np.array([1.0]))
+            controller.update(k * controller.base_period_s, np.array([50.0]), m)
+            if k % decimation == 0:
+                u.append(float(controller.command[0]))
+        assert np.all(np.abs(u) < controller.current_limit_a)
+        commands.append(np.array(u))
+    np.testing.assert_allclose(commands[1], commands[0], rtol=1e-9, atol=1e-9)
+    assert np.max(np.abs(commands[2] - commands[0])) > 1e-3
+
+
+def test_the_hybrid_stays_stable_with_four_times_the_sensor_noise(params):
+    """The fault of issue 15: before the decimation filter, the hybrid's 1 ms regulator took
+    one 400 N (1 sigma) reading in ten and shook the motor at 20 rad/s RMS while holding."""
+    from ewb_mj.loop.faults import assess_faults
+    from ewb_mj.loop.runner import batch_member
+
+    scenario = build_scenario("noisy-force-sensor", params, duration_s=0.4)
+    plant = make_plant("mujoco", params, scenario)
+    controller = make_controller("hybrid", params, **dict(scenario.controller_options))
+    series = batch_member(run_closed_loop(plant, controller, scenario), 0)
+    a = assess_faults(series, scenario, params)
+    assert a["stable"] and a["tracks_demand"] and a["ok"], a["outcome"]
+    assert a["final_motor_speed_rms_rad_s"] < 12.0

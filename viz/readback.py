@@ -12,7 +12,8 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
-__all__ = ["entity_paths", "read_column", "read_translations", "read_scalars", "recording_problem"]
+__all__ = ["entity_paths", "read_column", "read_translations", "read_scalars", "recording_problem",
+           "recording_content_sha256"]
 
 
 def _batches(path: Path, entity: str) -> list[pa.RecordBatch]:
@@ -62,6 +63,40 @@ def read_scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
     """Logged ``Scalars`` of an entity: times (s) and values."""
     t, values = read_column(path, entity, "Scalars:scalars")
     return t, np.array([v[0] for v in values], dtype=float)
+
+
+def recording_content_sha256(path: Path, timeline: str = "sim_time") -> str:
+    """A SHA-256 of what a recording shows: every entity, every component column, every
+    value at its time on ``timeline`` (static data at no time), hex.
+
+    Two recordings of the same run give the same digest, while their bytes differ: Rerun
+    stamps each recording with a random recording id, each chunk and row with an id made of
+    the wall-clock time and a random counter (TUIDs), and its batcher cuts the chunks at
+    wall-clock intervals, so the chunk boundaries and their compressed lengths differ too,
+    and the recording's properties hold its wall-clock start time. The digest leaves out
+    exactly those (the ``RowId`` column, the chunking, ``RecordingInfo:start_time``) and
+    keeps the rows in time order per column.
+    """
+    import hashlib
+    import json
+
+    rows: dict[tuple[str, str], list] = {}
+    for chunk in RrdReader(path).store().stream():
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        times = (batch.column(timeline).cast(pa.int64()).to_pylist() if timeline in names
+                 else [None] * batch.num_rows)
+        for name in names:
+            if name == timeline or "RowId" in name or name in ("log_time", "log_tick", "RecordingInfo:start_time"):
+                continue
+            values = batch.column(name).to_pylist()
+            rows.setdefault((chunk.entity_path, name), []).extend(
+                (t, v) for t, v in zip(times, values, strict=True) if v is not None)
+    digest = hashlib.sha256()
+    for key in sorted(rows):
+        ordered = sorted(rows[key], key=lambda tv: -1 if tv[0] is None else tv[0])  # stable: logging order
+        digest.update(json.dumps([key, ordered], default=repr, sort_keys=True).encode())
+    return digest.hexdigest()
 
 
 def recording_problem(path: Path) -> str | None:

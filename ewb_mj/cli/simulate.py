@@ -18,6 +18,10 @@ If the multibody simulation diverges, the run stops with one line on stderr
 writes what it has as ``timeseries.partial.csv`` (``timeseries_mu<mu>.partial.csv``)
 with ``summary.json`` saying ``"complete": false`` and why; a complete run
 says ``"complete": true``. Either removes the other kind's stale series files.
+A run (either plant) ends as diverged in the first control period whose clamp force
+passes three sensor ranges (:func:`ewb_mj.plants.divergence.force_limit_n`). A complete
+run whose true clamp force passed the force sensor's range (where the sensor reads full
+scale) writes its files, says so under ``force_sensor_range`` and exits 3 too.
 """
 
 from __future__ import annotations
@@ -249,7 +253,7 @@ def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, s
     from ewb_mj.loop.faults import assess_faults
     from ewb_mj.loop.runner import COLUMNS, batch_member
     from ewb_mj.loop.vehicle import VEHICLE_COLUMNS
-    from ewb_mj.studies.metrics import summarize, timeseries_csv, timeseries_parquet
+    from ewb_mj.studies.metrics import sensor_range_excursion, summarize, timeseries_csv, timeseries_parquet
 
     out = SimulationOutput()
     runs = []
@@ -272,6 +276,9 @@ def _output(params, scenario: Scenario, controller_name: str, plant_kind: str, s
             from ewb_mj.studies.stopping import stopping_metrics
 
             summary.update(stopping_metrics(member, scenario, params))
+        if len(member["t_s"]):
+            summary["force_sensor_range"] = sensor_range_excursion(member["t_s"], member["clamp_force_n"],
+                                                                   params.force_sensor_range_n)
         fault = assess_faults(member, scenario, params) if len(member["t_s"]) else None
         if fault is not None:
             summary["fault"] = fault
@@ -406,8 +413,28 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"ewb-mj simulate: error: {what} (partial series written to "
                          f"{out_dir / next(iter(output.files))})\n")
         return DIVERGED_EXIT_CODE
+    beyond = _beyond_sensor_range(output.summary)
+    if beyond is not None:
+        cause = beyond_envelope(params, scenario)
+        sys.stderr.write(f"ewb-mj simulate: error: {beyond}; "
+                         f"{cause or 'lower the demand or check it against ewb-mj statics at this mu'} "
+                         f"(series written to {out_dir})\n")
+        return DIVERGED_EXIT_CODE
     _print_summary(output.summary, out_dir)
     return 0
+
+
+def _beyond_sensor_range(summary: dict) -> str | None:
+    """The first member whose true clamp force left the sensor's range, one phrase; None if none."""
+    for run in summary.get("runs", [summary]):
+        r = run.get("force_sensor_range")
+        if r is not None and r["beyond_range"]:
+            at = f" (mu = {run['mu']:g})" if "runs" in summary else ""
+            return (f"the clamp force{at} passed the force sensor's range of {r['force_sensor_range_n'] / 1e3:g} kN "
+                    f"at t = {r['first_beyond_s']:.4f} s (peak {r['peak_clamp_force_n'] / 1e3:.1f} kN, "
+                    f"{r['time_beyond_s'] * 1e3:.1f} ms above it), where the sensor reads full scale and the "
+                    "controller no longer sees the force")
+    return None
 
 
 def _remove_stale(out_dir: Path, names) -> None:

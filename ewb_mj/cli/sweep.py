@@ -107,15 +107,21 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ewb_mj.studies.sweep import result_columns
+    from ewb_mj.studies.sweep import connect_scheduler, result_columns
 
     spec = spec_from_args(args)
     if args.metric not in result_columns(spec):
         raise UsageError(f"--metric: unknown results column {args.metric!r}")
-    out_dir = prepare_out_dir(args.out)
-    t0 = time.perf_counter()
-    summary = run_campaign(spec, out_dir, backend=args.backend, workers=args.workers, scheduler=args.scheduler,
-                           progress=not args.no_progress, metric=args.metric)
+    # A scheduler that does not answer is refused before the output folder exists.
+    client = connect_scheduler(args.scheduler) if args.scheduler is not None else None
+    try:
+        out_dir = prepare_out_dir(args.out)
+        t0 = time.perf_counter()
+        summary = run_campaign(spec, out_dir, backend=args.backend, workers=args.workers, scheduler=client,
+                               progress=not args.no_progress, metric=args.metric)
+    finally:
+        if client is not None:
+            client.close()
     wall = time.perf_counter() - t0
     label = PLANT_LABELS.get(spec.plant, spec.plant)
     sys.stdout.write(f"sweep {spec.scenario} / {spec.controller} on the {label} plant: {summary['cases']} cases, "

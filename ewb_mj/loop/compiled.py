@@ -27,13 +27,14 @@ and a ``sample_index``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
 
 from ewb_mj.controllers.closed_loop import (
-    DIVERGED,
+    FORCE_BEYOND_LIMIT,
     CaliperLaw,
     ClosedLoopRun,
     LoopIndex,
@@ -43,7 +44,13 @@ from ewb_mj.controllers.closed_loop import (
     RecordedRow,
     ReducedRun,
 )
-from ewb_mj.plants.divergence import CHECK_INTERVAL_S
+from ewb_mj.plants.divergence import (
+    CHECK_INTERVAL_S,
+    FORCE_LIMIT_SETTING,
+    beyond_force_limit,
+    force_limit_n,
+    member_diverged,
+)
 
 __all__ = ["native_eligible", "run_native", "SampleRecorder", "frame_steps"]
 
@@ -157,7 +164,8 @@ def _vehicle_run(plant, road, base, n_rows: int):
 
 def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurement, *, n_steps: int,
                record_every: int, mu_resolution: float, progress: Callable[[int, int], None] | None,
-               hold=None, fail_safe=None, recorder: SampleRecorder | None = None, road=None) -> int:
+               hold=None, fail_safe=None, recorder: SampleRecorder | None = None, road=None,
+               force_limit: bool = True) -> int:
     """Run the closed loop compiled, filling ``out`` (the runner's arrays); return the rows recorded.
 
     ``plant`` and ``controller`` are reset, the scenario applied at t = 0, and
@@ -165,7 +173,8 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     :class:`ewb_mj.controllers.hold.StandstillHold` (state updated in place); ``fail_safe``:
     the release of a scenario with ``fail_safe`` (:class:`ewb_mj.loop.faults.FailSafeRelease`).
     A changing mu is applied in steps of ``mu_resolution`` (0: exact), as the Python loop
-    does. Raises :class:`ewb_mj.plants.divergence.SimulationDiverged` as the Python loop
+    does. ``force_limit``: a clamp force beyond :func:`ewb_mj.plants.divergence.force_limit_n`
+    ends the run. Raises :class:`ewb_mj.plants.divergence.SimulationDiverged` as the Python loop
     would, with ``partial_rows`` set to the rows recorded before the failing step.
     """
     from ewb_mj.controllers.hold import StandstillHold
@@ -201,6 +210,7 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     check_every = plant._check_every if multibody else 50 * base_run.check_every
     stops = frame_steps(n_steps, dt, record_every, recorder.frame_period_s) if recorder else np.zeros(0, np.int64)
     demand = scenario.demand_n.sample(times)
+    force_limit = force_limit_n(p.force_sensor_range_n) if force_limit else math.inf
     power_config = PowerConfig(float(p.supply_voltage_v), float(p.quiescent_current_a))
     row = 0
     k = 0
@@ -218,7 +228,7 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
             demand_n=demand, mu_steps=mu_steps, load_steps=load_steps, faults=faults,
             noise=plant.sensors.draw_noise(count), sensor_config=plant.sensors.config, reading=reading,
             record=record, row0=row, record_every=record_every, power=power_config, hold_state=hold.state,
-            hold_config=hold.config, plant=plant_run)
+            hold_config=hold.config, plant=plant_run, force_limit_n=force_limit)
         row0 = row
         done, row, status, u = parts.closed_loop(k, count, parts.arrays, run)
         controller.sample_index = k + done
@@ -237,10 +247,15 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
         if recorder is not None and row > row0:
             _hand_rows(recorder, record, row0, row, dt, record_every)
         try:
-            if multibody and (status == DIVERGED or plant._steps % check_every == 0):
-                plant._check_divergence(full=plant._steps % check_every == 0)
-            if not multibody and status == DIVERGED:
+            if multibody and (status != 0 or plant._steps % check_every == 0):
+                plant._check_divergence(full=status != 0 or plant._steps % check_every == 0)
+                if status != 0:  # the compiled step saw what the full check did not: cannot happen
+                    raise plant._diverged(0, "unstable state", "check the parameter set")
+            if not multibody and status != 0:
                 t = (k + done) * dt
+                if status == FORCE_BEYOND_LIMIT:
+                    raise member_diverged(0, t, beyond_force_limit(float(plant.clamp_force_n[0]), force_limit),
+                                          FORCE_LIMIT_SETTING)
                 raise SimulationDiverged(
                     f"diverged at t = {t:.4f} s: non-finite state; the controller or the parameter set gives an "
                     "unstable loop", time_s=t, what="non-finite state", setting="check the parameter set")

@@ -33,7 +33,13 @@ from ewb_mj.loop.faults import FailSafeRelease, FaultInjector
 from ewb_mj.loop.scenarios import PLANT_KINDS, Scenario
 from ewb_mj.loop.vehicle import VehicleLoop
 from ewb_mj.model.params import BrakeParameters
-from ewb_mj.plants.divergence import CHECK_INTERVAL_S
+from ewb_mj.plants.divergence import (
+    CHECK_INTERVAL_S,
+    FORCE_LIMIT_SETTING,
+    beyond_force_limit,
+    force_limit_n,
+    member_diverged,
+)
 from ewb_mj.plants.interface import BrakePlant
 
 __all__ = ["run_closed_loop", "make_plant", "batch_member", "COLUMNS", "PLANT_KINDS"]
@@ -112,7 +118,8 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                     record_every: int = 1, mu_resolution: float = 1e-3, on_sample: SampleHook | None = None,
                     progress: Callable[[int, int], None] | None = None,
                     fail_safe: FailSafeRelease | None = None, native: bool = True,
-                    hold: HoldOptions | None = None, recorder: SampleRecorder | None = None) -> dict[str, np.ndarray]:
+                    hold: HoldOptions | None = None, recorder: SampleRecorder | None = None,
+                    force_limit: bool = True) -> dict[str, np.ndarray]:
     """Run a scenario in closed loop; return the recorded time series.
 
     Parameters
@@ -140,6 +147,10 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     recorder : a :class:`ewb_mj.loop.compiled.SampleRecorder` (e.g. Rerun): frames of the
         plant at most every ``recorder.frame_period_s`` and the recorded rows of member 0,
         on the compiled loop as on this one.
+    force_limit : a clamp force beyond :func:`ewb_mj.plants.divergence.force_limit_n` (3 sensor
+        ranges) in any control period raises :class:`SimulationDiverged`, on both loops; False:
+        a runaway is left to the plant (a sweep judges its members from their series, the
+        batched plant freezes them).
 
     Returns
     -------
@@ -197,13 +208,14 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
         try:
             run_native(plant, controller, scenario, out, measurement, n_steps=n_steps, record_every=record_every,
                        mu_resolution=float(mu_resolution), progress=progress, hold=supervisor,
-                       fail_safe=fail_safe, recorder=recorder, road=road)
+                       fail_safe=fail_safe, recorder=recorder, road=road, force_limit=force_limit)
         except SimulationDiverged as exc:
             exc.partial_series = _truncate(out, exc.partial_rows, controller)
             raise
         out["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
         return out
     check_every = max(1, int(round(CHECK_INTERVAL_S / dt)))
+    force_limit_value = force_limit_n(plant.params.force_sensor_range_n) if force_limit else np.inf
     frames = set(frame_steps(n_steps, dt, record_every, recorder.frame_period_s).tolist()) if recorder else set()
     handed = 0  # rows handed to the recorder
     for k in range(n_steps):
@@ -231,6 +243,11 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                     f"diverged at t = {(k + 1) * dt:.4f} s: non-finite state; the controller or the parameter set "
                     "gives an unstable loop", time_s=(k + 1) * dt, what="non-finite state",
                     setting="check the parameter set")
+            force = plant.clamp_force_n if force_limit else None
+            if force_limit and not np.all(np.abs(force) <= force_limit_value):  # every period, as compiled
+                member = int(np.argmax(~(np.abs(force) <= force_limit_value)))
+                raise member_diverged(member, (k + 1) * dt, beyond_force_limit(float(force[member]), force_limit_value),
+                                      FORCE_LIMIT_SETTING)
         except SimulationDiverged as exc:
             exc.partial_series = _truncate(out, row_i, controller)
             if recorder is not None:

@@ -13,6 +13,7 @@ import numpy as np
 
 from ewb_mj.controllers.abs import SlipController
 from ewb_mj.loop.scenarios import Scenario
+from ewb_mj.plants.vehicle import wheel_speed_reading
 
 __all__ = ["VehicleLoop", "VEHICLE_COLUMNS"]
 
@@ -54,8 +55,7 @@ class VehicleLoop:
         self.driver_n = np.asarray(driver_demand_n, dtype=float)
         if self.abs is None:
             return self.driver_n
-        w = self.plant.disc_speed_rad_s
-        wheel = np.where(np.abs(w) >= self.threshold_rad_s, w, 0.0)
+        wheel = np.array([wheel_speed_reading(float(w), self.threshold_rad_s) for w in self.plant.disc_speed_rad_s])
         return self.abs.update(self.driver_n, wheel, self.acceleration_m_s2 + self.bias_m_s2)
 
     def after_step(self) -> None:

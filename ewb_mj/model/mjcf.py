@@ -348,21 +348,23 @@ def _build(p: BrakeParameters, meshdir: str, visual_meshes: bool, disc_mode: str
               "Roller-screw efficiency: the spindle's frictionloss is the half-width of the",
               "torque band [eta_b, 1 / eta_f] (L / 2 pi) F_ax in which the screw sticks; this",
               "torque, set every step by the loop (ewb_mj.plants.multibody), centres the band.")
+    def loop_force(name: str, tendon: str) -> None:
+        """A force along a tendon that the loop sets every step: ctrl plus an affine bias in the
+        tendon's length and velocity (integrated implicitly by the discrete integrator)."""
+        force = actuator(name, tendon, _T.mjTRN_TENDON)
+        force.gainprm[0] = 1
+        force.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        force.biasprm[:3] = 0
+
     for name in ("pad_inner_friction", "pad_outer_friction"):
-        shear = actuator(name, name.replace("friction", "slip"), _T.mjTRN_TENDON)
-        shear.gainprm[0] = 1
-        shear.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-        shear.biasprm[:3] = 0
+        loop_force(name, name.replace("friction", "slip"))
     notes.add("general", "pad_inner_friction",
               "A stuck pad's shear spring, anchored where the pad stuck: force = ctrl + biasprm[1]",
               "length + biasprm[2] velocity along its slip tendon, set by the loop while the pad",
               "sticks (zero while it slides). The discrete integrator treats the spring implicitly.",
               "The linearisation (ewb_mj.studies.linearise) differentiates a friction force through it.")
     if disc_mode == "vehicle":
-        tyre_force = actuator("tyre_force", "tyre_slip", _T.mjTRN_TENDON)
-        tyre_force.gainprm[0] = 1
-        tyre_force.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-        tyre_force.biasprm[:3] = 0
+        loop_force("tyre_force", "tyre_slip")
         notes.add("general", "tyre_force",
                   "The tyre's longitudinal force along tyre_slip, Burckhardt's mu(slip) times the wheel",
                   "load (ewb_mj.model.tyre), set every step by the loop: its local slope as an implicit",

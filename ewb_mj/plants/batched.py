@@ -32,7 +32,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from ewb_mj.model.params import BrakeParameters, ParameterError, caliper_spring_force_n
-from ewb_mj.plants.divergence import CHECK_INTERVAL_S, FORCE_LIMIT_FACTOR
+from ewb_mj.plants.divergence import CHECK_INTERVAL_S, force_limit_n
 from ewb_mj.plants.interface import BrakePlant, Measurement, SensorModel
 from ewb_mj.plants.kernels import (
     CaliperViews,
@@ -250,7 +250,7 @@ class BatchMujocoPlant(BrakePlant):
         self._key = m.keyframe("released").id
 
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
-        self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
+        self._force_limit_n = force_limit_n(params.force_sensor_range_n)
         self.pad_normal_n = np.zeros((b, 2))
         self.diverged = np.zeros(b, dtype=bool)
         self.diverged_time_s = np.full(b, np.nan)
@@ -339,7 +339,7 @@ class BatchMujocoPlant(BrakePlant):
         """Flag simulations that diverged: every control period a MuJoCo warning (MuJoCo
         resets a simulation whose acceleration, position or velocity turns bad and only
         counts a warning) or a non-finite state; every :data:`CHECK_INTERVAL_S` a clamp
-        force beyond :data:`FORCE_LIMIT_FACTOR` sensor ranges. ``on_diverge="raise"``
+        force beyond :func:`~ewb_mj.plants.divergence.force_limit_n`. ``on_diverge="raise"``
         raises :class:`~ewb_mj.plants.multibody.SimulationDiverged`; ``"freeze"`` stops them.
         """
         self._steps += 1

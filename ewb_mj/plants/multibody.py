@@ -36,7 +36,15 @@ import numpy as np
 from ewb_mj.files import InputError
 from ewb_mj.model.mjcf import caliper_mjcf
 from ewb_mj.model.params import BrakeParameters, ParameterError
-from ewb_mj.plants.divergence import CHECK_INTERVAL_S, FORCE_LIMIT_FACTOR, PENETRATION_LIMIT_M, SimulationDiverged
+from ewb_mj.plants.divergence import (
+    CHECK_INTERVAL_S,
+    FORCE_LIMIT_SETTING,
+    PENETRATION_LIMIT_M,
+    SimulationDiverged,
+    beyond_force_limit,
+    force_limit_n,
+    member_diverged,
+)
 from ewb_mj.plants.interface import BrakePlant, Measurement
 from ewb_mj.plants.kernels import (
     SEAM_PROBLEM,
@@ -49,7 +57,7 @@ from ewb_mj.plants.kernels import (
     plant_config,
     plant_index,
 )
-from ewb_mj.plants.vehicle import QuarterCar, VehicleLog, tyre_linearisation
+from ewb_mj.plants.vehicle import QuarterCar, VehicleLog, book_tyre_step, tyre_linearisation
 
 __all__ = ["MujocoPlant", "compile_model", "DISC_MODES", "ModelFileError", "SimulationDiverged", "quiet_warnings"]
 
@@ -189,7 +197,7 @@ class MujocoPlant(BrakePlant):
             self._vehicle_dof = m.joint("vehicle_x").dofadr[0]
             self._vehicle_q = m.joint("vehicle_x").qposadr[0]
         self._check_every = max(1, int(round(CHECK_INTERVAL_S / control_period_s)))
-        self._force_limit_n = FORCE_LIMIT_FACTOR * params.force_sensor_range_n
+        self._force_limit_n = force_limit_n(params.force_sensor_range_n)
         self._bridge_q = self._q["caliper_bridge"]
         self._index = plant_index(m, params, self.substeps)
         self._config = plant_config(m, params)
@@ -303,10 +311,8 @@ class MujocoPlant(BrakePlant):
 
     def _tyre_after_step(self, b: int, g: float, c: float) -> None:
         d = self.data[b]
-        v, w = d.qvel[self._vehicle_dof], d.qvel[self._disc_dof]
-        force = g - c * (v - w * self.car.wheel_radius_m)  # what acted, at the step's end velocities
-        torque = pad_friction_torque_nm(d.qfrc_constraint, d.qfrc_passive, self._index)
-        self.vehicle.after_step(b, v, w, force, torque, self.control_period_s)
+        book_tyre_step(self.vehicle.values[b], self.car, g, c, d.qvel[self._vehicle_dof], d.qvel[self._disc_dof],
+                       pad_friction_torque_nm(d.qfrc_constraint, d.qfrc_passive, self._index), self.control_period_s)
 
     def _advance_through_bindings(self, b: int, motor_voltage_v: float) -> None:
         """:func:`~ewb_mj.plants.kernels.advance_caliper` with ``mujoco.mj_step`` of the bindings:
@@ -329,9 +335,7 @@ class MujocoPlant(BrakePlant):
 
     def _diverged(self, b: int, what: str, setting: str) -> SimulationDiverged:
         # The step that failed ends after _steps control periods (time_s advances after _advance).
-        t = round(self._steps * self.control_period_s, 9)
-        return SimulationDiverged(f"simulation {b} diverged at t = {t:.4f} s: {what}; {setting}",
-                                  time_s=t, what=what, setting=setting)
+        return member_diverged(b, self._steps * self.control_period_s, what, setting)
 
     def _check_divergence(self, full: bool) -> None:
         """Raise :class:`SimulationDiverged` on a MuJoCo warning or a non-finite state (every
@@ -362,11 +366,7 @@ class MujocoPlant(BrakePlant):
                 continue
             force = float(self.params.caliper_force_n(d.qpos[self._bridge_q]))
             if not abs(force) <= self._force_limit_n:
-                raise self._diverged(
-                    b, f"clamp force {force:.3g} N beyond {FORCE_LIMIT_FACTOR:g} x force_sensor_range_n "
-                       f"({self._force_limit_n:.3g} N)",
-                    "the loop or the integration is unstable: check the stiffness fields "
-                    "(caliper_stiffness_n_per_m, axial_stiffness_n_per_m) or reduce timestep_s")
+                raise self._diverged(b, beyond_force_limit(force, self._force_limit_n), FORCE_LIMIT_SETTING)
             if d.ncon:
                 depth = float(-np.min(d.contact.dist[:d.ncon]))
                 if depth > PENETRATION_LIMIT_M:

@@ -35,9 +35,9 @@ burckhardt_mu = numba.njit(cache=True, inline="always")(tyre.burckhardt_mu)
 burckhardt_slope = numba.njit(cache=True, inline="always")(tyre.burckhardt_slope)
 wheel_slip = numba.njit(cache=True, inline="always")(tyre.wheel_slip)
 
-__all__ = ["QuarterCar", "quarter_car", "surface_index", "tyre_force_n", "tyre_linearisation", "reduced_wheel_step",
-           "kinetic_energy_j", "VehicleLog", "peak_tyre_clamp_force_n", "LOG_FIELDS", "book_step", "burckhardt_mu",
-           "burckhardt_slope", "wheel_slip"]
+__all__ = ["QuarterCar", "quarter_car", "surface_index", "tyre_linearisation", "reduced_wheel_step",
+           "kinetic_energy_j", "VehicleLog", "peak_tyre_clamp_force_n", "LOG_FIELDS", "book_step", "book_tyre_step",
+           "wheel_speed_reading", "burckhardt_mu", "burckhardt_slope", "wheel_slip"]
 
 
 class QuarterCar(NamedTuple):
@@ -85,16 +85,6 @@ def surface_index(car: QuarterCar, distance_m: float) -> int:  # pragma: no cove
         if abs(distance_m) >= car.surface_from_m[j]:
             i = j
     return i
-
-
-@numba.njit(cache=True)
-def tyre_force_n(car: QuarterCar, vehicle_speed_m_s: float, wheel_speed_rad_s: float,
-                 distance_m: float) -> tuple[float, float]:  # pragma: no cover - compiled
-    """The tyre's force on the vehicle, N (negative while braking forward), and the slip."""
-    row = car.surfaces[surface_index(car, distance_m)]
-    c1, c2, c3 = row[0], row[1], row[2]
-    s = wheel_slip(vehicle_speed_m_s, wheel_speed_rad_s * car.wheel_radius_m, car.slip_speed_floor_m_s)
-    return -car.wheel_load_n * burckhardt_mu(s, c1, c2, c3), s
 
 
 @numba.njit(cache=True)
@@ -169,6 +159,21 @@ def book_step(log, car: QuarterCar, vehicle_speed_m_s, wheel_speed_rad_s, tyre_f
     log[1] = wheel_slip(vehicle_speed_m_s, wheel_speed_rad_s * r, car.slip_speed_floor_m_s)
     log[2] += brake_torque_nm * wheel_speed_rad_s * dt_s
     log[3] += -tyre_force_n * (vehicle_speed_m_s - wheel_speed_rad_s * r) * dt_s
+
+
+@numba.njit(cache=True)
+def book_tyre_step(log, car: QuarterCar, g, c, vehicle_speed_m_s, wheel_speed_rad_s, brake_torque_nm,
+                   dt_s):  # pragma: no cover - compiled
+    """Book a multibody step (:func:`book_step`) with the tyre force that acted: ``g - c u`` at
+    the step's end slip velocity ``u`` (the implicit split of :func:`tyre_linearisation`)."""
+    force = g - c * (vehicle_speed_m_s - wheel_speed_rad_s * car.wheel_radius_m)
+    book_step(log, car, vehicle_speed_m_s, wheel_speed_rad_s, force, brake_torque_nm, dt_s)
+
+
+@numba.njit(cache=True)
+def wheel_speed_reading(wheel_speed_rad_s, threshold_rad_s):  # pragma: no cover - compiled
+    """The wheel-speed sensor's reading, rad/s: the speed, or 0 below its threshold."""
+    return wheel_speed_rad_s if abs(wheel_speed_rad_s) >= threshold_rad_s else 0.0
 
 
 class VehicleLog:

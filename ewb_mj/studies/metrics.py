@@ -170,6 +170,25 @@ def standstill_metrics(series: dict[str, np.ndarray], scenario: Scenario) -> dic
     return out
 
 
+def sensor_range_excursion(t_s: np.ndarray, clamp_force_n: np.ndarray, force_sensor_range_n: float) -> dict:
+    """Whether the true clamp force left the force sensor's range.
+
+    Above its range the sensor reads full scale, so the controller no longer sees the force
+    it regulates: the run's result is not a controlled brake's. Returns
+    ``force_sensor_range_n`` (N), ``peak_clamp_force_n`` (N), ``beyond_range`` (bool),
+    ``first_beyond_s`` (s, None if never) and ``time_beyond_s`` (s, total time above the range).
+    """
+    t = np.asarray(t_s, dtype=float)
+    force = np.asarray(clamp_force_n, dtype=float)
+    beyond = ~(np.abs(force) <= force_sensor_range_n)  # NaN counts as beyond
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    return {"force_sensor_range_n": float(force_sensor_range_n),
+            "peak_clamp_force_n": float(np.max(np.abs(force))) if force.size else math.nan,
+            "beyond_range": bool(np.any(beyond)),
+            "first_beyond_s": float(t[np.argmax(beyond)]) if np.any(beyond) else None,
+            "time_beyond_s": float(np.count_nonzero(beyond) * dt)}
+
+
 def summarize(series: dict[str, np.ndarray], scenario: Scenario, supply_voltage_v: float = 12.0) -> dict:
     """All metrics of one simulation's series (shape (T,) each) for its scenario."""
     t = np.asarray(series["t_s"], dtype=float)

@@ -419,7 +419,7 @@ def run_batch(spec: CampaignSpec, case_ids: Sequence[int], controller=None, nthr
         plant = make_plant("linear", member_params[0], scenario, seed=spec.seed)
         plant.sensors = SensorModel(member_params[0], 1, spec.seed)  # common noise, as the batched plant
     with np.errstate(all="ignore"):
-        series = run_closed_loop(plant, ctrl, scenario, mu_resolution=0.0, progress=progress)
+        series = run_closed_loop(plant, ctrl, scenario, mu_resolution=0.0, progress=progress, force_limit=False)
     diverged = np.asarray(getattr(plant, "diverged", np.zeros(len(cases), dtype=bool)))
     diverged_t = np.asarray(getattr(plant, "diverged_time_s", np.full(len(cases), np.nan)))
     force_n = _operating_force(scenario)
@@ -452,7 +452,7 @@ def _check_campaign_file(out_dir: Path, spec: CampaignSpec) -> None:
 
 
 def run_campaign(spec: CampaignSpec, out_dir: Path, *, backend: str = "local", workers: int | None = None,
-                 scheduler: str | None = None, progress: bool = True, metric: str = "t95_s") -> dict:
+                 scheduler=None, progress: bool = True, metric: str = "t95_s") -> dict:
     """Run (or resume) a campaign into ``out_dir``; return a summary.
 
     Parameters
@@ -462,7 +462,9 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, *, backend: str = "local", w
     backend : ``"local"`` (batched multibody plant on this machine's cores) or ``"dask"``.
     workers : local: threads (up to this many batches at once, each in a Python thread whose
         physics releases the GIL); dask: workers of the LocalCluster (default: CPU count).
-    scheduler : dask: address of an existing scheduler (no LocalCluster is started).
+    scheduler : dask: address of an existing scheduler (no LocalCluster is started), connected
+        to before anything is written (:func:`connect_scheduler`), or a connected ``Client``
+        (left open).
     progress : show a tqdm progress bar (on a terminal).
     metric : column drawn in the robustness map.
 
@@ -471,11 +473,22 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, *, backend: str = "local", w
     dict
         ``cases``, ``ran`` (cases run now), ``skipped`` (already in results.csv), ``batches``, ``files``.
     """
-    from tqdm import tqdm
-
     if backend not in BACKENDS:
         raise InputError(f"--backend: must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    out_dir = Path(out_dir)
+    own = isinstance(scheduler, str) and backend == "dask"
+    client = connect_scheduler(scheduler) if own else (scheduler if backend == "dask" else None)
+    try:
+        return _run_campaign(spec, Path(out_dir), backend, workers, client, progress, metric)
+    finally:
+        if own:
+            client.close()
+
+
+def _run_campaign(spec: CampaignSpec, out_dir: Path, backend: str, workers: int | None, client, progress: bool,
+                  metric: str) -> dict:
+    """:func:`run_campaign` once the backend is known (``client``: a connected scheduler or None)."""
+    from tqdm import tqdm
+
     out_dir.mkdir(parents=True, exist_ok=True)
     columns = result_columns(spec)
     if metric not in columns:
@@ -496,7 +509,7 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, *, backend: str = "local", w
             if backend == "local":
                 ran = _run_local(spec, todo, results, bar, workers)
             else:
-                ran = _run_dask(spec, todo, results, bar, workers, scheduler)
+                ran = _run_dask(spec, todo, results, bar, workers, client)
     finally:
         bar.close()
     results.finish()
@@ -553,16 +566,34 @@ def _run_local(spec: CampaignSpec, todo: list[tuple[int, ...]], results: Results
     return ran
 
 
+#: How long a sweep waits for ``--scheduler`` to answer, s.
+SCHEDULER_TIMEOUT_S = 10.0
+
+
+def connect_scheduler(address: str):
+    """A ``dask.distributed.Client`` of the scheduler at ``address``; :class:`InputError` in one
+    line when none answers within :data:`SCHEDULER_TIMEOUT_S` or the address is malformed."""
+    from dask.distributed import Client
+
+    try:
+        return Client(address, timeout=f"{SCHEDULER_TIMEOUT_S}s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        # distributed's own message spans many lines (every retry); one line names the address.
+        kind = "not a scheduler address" if isinstance(exc, ValueError) else \
+            f"no Dask scheduler answered within {SCHEDULER_TIMEOUT_S:g} s"
+        raise InputError(f"--scheduler {address}: {kind}") from None
+
+
 def _run_dask(spec: CampaignSpec, todo: list[tuple[int, ...]], results: ResultsFile, bar, workers: int,
-              scheduler: str | None) -> int:
+              client) -> int:
+    """Run the batches on Dask: on ``client`` (a connected scheduler, closed by the caller) or
+    on a LocalCluster of ``workers`` processes started and stopped here."""
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
-    if scheduler is None:
+    if client is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(cluster)
-    else:
-        client = Client(scheduler)
     ran = 0
     try:
         from ewb_mj.controllers.registry import is_builtin
@@ -578,7 +609,7 @@ def _run_dask(spec: CampaignSpec, todo: list[tuple[int, ...]], results: ResultsF
             ran += n
             bar.update(n)
     finally:
-        client.close()
         if cluster is not None:
+            client.close()
             cluster.close()
     return ran
