@@ -204,7 +204,8 @@ def test_sweep_runs_a_standstill_scenario(tmp_path, capsys):
 
 def test_a_plain_python_controller_needs_only_update(params):
     # The controller contract (ewb_mj.controllers.base): a subclass with nothing but update() runs
-    # in the Python loop with the base's defaults; 12 V at mu = 0 stalls at the approach limit.
+    # with the base's defaults (its update called from the compiled loop); 12 V at mu = 0 stalls at
+    # the approach limit.
     from ewb_mj.controllers.base import BrakeController
 
     class TwelveVolts(BrakeController):

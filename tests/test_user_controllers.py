@@ -237,16 +237,48 @@ def test_builtin_names_cannot_be_taken_by_a_plugin():
 
 @pytest.mark.parametrize("kind", ["mujoco", "linear"])
 def test_compiled_example_runs_compiled_and_agrees_with_the_plain_one(params, kind):
-    """The two examples implement one law: the compiled one, in the compiled loop, gives the
-    plain one's series (run in the Python loop) to rounding."""
+    """The two examples implement one law: the compiled one gives the plain one's series to
+    rounding (both run in the compiled loop, the plain one's update called from it)."""
     plain = make_controller(f"{EXAMPLES}/pi_controller.py:make_pi", params)
     compiled = make_controller(f"{EXAMPLES}/pi_controller_compiled.py:make_pi", params)
     series = {}
     for name, ctrl in (("plain", plain), ("compiled", compiled)):
         scenario = build_scenario("step", params, mu=1.0, direction="backward", duration_s=0.15)
         plant = make_plant(kind, params, scenario, seed=3)
-        assert native_eligible(plant, ctrl, scenario) == (name == "compiled")
+        assert native_eligible(plant, ctrl, scenario)
         series[name] = batch_member(run_closed_loop(plant, ctrl, scenario), 0)
     for column in ("clamp_force_n", "motor_voltage_v", "motor_angle_rad"):
         np.testing.assert_allclose(series["compiled"][column], series["plain"][column], rtol=1e-9, atol=1e-9)
     assert series["compiled"]["clamp_force_n"].max() > 9e3  # it brakes (its settling: the sweep test)
+
+
+@pytest.mark.parametrize("kind", ["mujoco", "linear"])
+@pytest.mark.parametrize("scenario_name", ["step", "noisy-force-sensor"])
+def test_a_plain_controller_in_the_compiled_loop_gives_the_python_loops_series(params, kind, scenario_name):
+    """The Python loop is the oracle: the plain example's update called from the compiled loop
+    sees the same readings in the same order, so every column agrees to the last bit."""
+    series = {}
+    for native in (True, False):
+        scenario = build_scenario(scenario_name, params, mu=1.0, direction="backward", duration_s=0.3)
+        ctrl = make_controller(f"{EXAMPLES}/pi_controller.py:make_pi", params)
+        series[native] = batch_member(run_closed_loop(make_plant(kind, params, scenario, seed=5), ctrl, scenario,
+                                                      native=native), 0)
+    for column, values in series[False].items():
+        np.testing.assert_array_equal(series[True][column], values, err_msg=column)
+    assert series[True]["clamp_force_n"].max() > 9e3
+
+
+def test_a_plain_controller_that_raises_in_the_compiled_loop_raises_its_own_error(params):
+    from ewb_mj.controllers.base import BrakeController
+
+    class Failing(BrakeController):
+        def update(self, t_s, demand_n, measurement):
+            if t_s >= 0.01:
+                raise ZeroDivisionError("the user's bug")
+            return np.zeros(self.batch_size)
+
+    scenario = build_scenario("step", params, duration_s=0.05)
+    plant = make_plant("linear", params, scenario)
+    assert native_eligible(plant, Failing(1e-4), scenario)
+    with pytest.raises(ZeroDivisionError, match="the user's bug"):
+        run_closed_loop(plant, Failing(1e-4), scenario)

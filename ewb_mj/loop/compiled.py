@@ -85,13 +85,14 @@ def frame_steps(n_steps: int, dt_s: float, record_every: int, period_s: float) -
 def native_eligible(plant, controller, scenario, *, on_sample=None) -> bool:
     """Whether :func:`run_native` can run this closed loop (else the Python loop does): one
     simulation of the multibody plant stepping the compiled ``mj_step`` (not a user's model
-    file) or of the reduced plant, a controller with ``native_parts``, healthy sensors and
-    the full supply at the start, no ``on_sample`` hook."""
+    file) or of the reduced plant, healthy sensors and the full supply at the start, no
+    ``on_sample`` hook. Any controller: one without ``native_parts`` has its ``update``
+    called from the compiled loop (:mod:`ewb_mj.controllers.plain_python`)."""
     from ewb_mj.plants.multibody import MujocoPlant
     from ewb_mj.plants.reduced import ReducedPlant
 
     kind_ok = ((type(plant) is MujocoPlant and not plant.bindings_step) or type(plant) is ReducedPlant)
-    return (kind_ok and plant.batch_size == 1 and controller.native_parts() is not None and on_sample is None
+    return (kind_ok and plant.batch_size == 1 and on_sample is None
             and plant.sensors.healthy and bool(np.all(plant.available_voltage_v == plant.params.supply_voltage_v)))
 
 
@@ -178,18 +179,35 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     would, with ``partial_rows`` set to the rows recorded before the failing step.
     """
     from ewb_mj.controllers.hold import StandstillHold
+
+    if hold is None:
+        hold = StandstillHold(1, plant.control_period_s)
+    controller.start(measurement)
+    parts: NativeParts | None = controller.native_parts()
+    if parts is None:  # a plain-Python controller: its update called from the compiled loop
+        from ewb_mj.controllers.plain_python import plain_parts
+
+        with plain_parts(controller) as parts:
+            return _run_parts(plant, controller, scenario, out, measurement, parts, n_steps=n_steps,
+                              record_every=record_every, mu_resolution=mu_resolution, progress=progress, hold=hold,
+                              fail_safe=fail_safe, recorder=recorder, road=road, force_limit=force_limit)
+    return _run_parts(plant, controller, scenario, out, measurement, parts, n_steps=n_steps,
+                      record_every=record_every, mu_resolution=mu_resolution, progress=progress, hold=hold,
+                      fail_safe=fail_safe, recorder=recorder, road=road, force_limit=force_limit)
+
+
+def _run_parts(plant, controller, scenario, out: dict[str, np.ndarray], measurement, parts: NativeParts, *,
+               n_steps: int, record_every: int, mu_resolution: float, progress: Callable[[int, int], None] | None,
+               hold, fail_safe, recorder: SampleRecorder | None, road, force_limit: bool) -> int:
+    """:func:`run_native` with the controller's compiled parts."""
     from ewb_mj.loop.faults import FaultInjector
     from ewb_mj.plants.divergence import SimulationDiverged
     from ewb_mj.plants.multibody import MujocoPlant
 
-    if hold is None:
-        hold = StandstillHold(1, plant.control_period_s)
     multibody = type(plant) is MujocoPlant
     p = plant.params
     dt = plant.control_period_s
     n_rows = out["t_s"].shape[0]
-    controller.start(measurement)
-    parts: NativeParts = controller.native_parts()
     reading = np.array([measurement.clamp_force_n, measurement.motor_angle_rad, measurement.motor_current_a,
                         measurement.wheel_direction], dtype=float).reshape(4, 1)
     record = np.zeros((n_rows, len(RecordedRow._fields)))

@@ -236,8 +236,6 @@ def run_benchmark(*, quick: bool = False, repeats: int | None = None, controller
         kinds = {"compiled": (lambda s: MujocoPlant(p, s.batch_size), True),
                  "python": (lambda s: MujocoPlant(p, s.batch_size), False),
                  "batch": (lambda s: BatchMujocoPlant(p, s.batch_size, nthread=1), True)}
-        if ctrl.native_parts() is None:  # no compiled step: only the Python loop can run it
-            del kinds["compiled"]
         runs = [closed_loop(p, ctrl, f, loop_s, native=native) for f, native in kinds.values()]
         for run in runs:
             run()  # compile (or load) the kernels, warm the caches
