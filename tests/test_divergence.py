@@ -69,12 +69,13 @@ def test_checks_leave_a_healthy_run_alone(tmp_path: Path, capsys):
 
 
 def test_a_demand_beyond_the_envelope_is_named_as_the_cause(tmp_path: Path, capsys):
-    # 40 kN at mu = 1: beyond what the 12 V motor holds there (20.2 kN, the closed-form
-    # envelope), so the wedge runs away; the message says so, not "check the stiffness fields".
+    # 40 kN at mu = 1: beyond what the 12 V motor holds there (the closed-form hold limit,
+    # 33.6 kN), so the wedge runs away; the message says so, not "check the stiffness fields".
     from ewb_mj.model.params import nominal_parameters
-    from ewb_mj.model.reduced import max_holdable_force_n
+    from ewb_mj.model.reduced import hold_limit_force_n
 
-    limit = max_holdable_force_n(nominal_parameters(), 1.0, "forward")
+    limit = hold_limit_force_n(nominal_parameters(), 1.0, "forward")
+    assert limit < 40e3
     rc, err = _main(["simulate", "--scenario", "step", "--demand", "40000", "--mu", "1", "--duration", "0.4",
                      "--out", str(tmp_path / "run"), "--no-progress"], capsys)
     assert rc == 3

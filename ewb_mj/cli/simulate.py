@@ -223,18 +223,23 @@ def beyond_envelope(params, scenario: Scenario) -> str | None:
     """The cause of a divergence when the scenario's demand lies beyond the 12 V motor's
     closed-loop envelope at its mu and direction (:func:`ewb_mj.model.reduced.max_holdable_force_n`),
     one phrase; None when it does not (or mu changes during the run)."""
-    from ewb_mj.model.reduced import max_holdable_force_n
+    from ewb_mj.model.reduced import hold_limit_force_n, max_holdable_force_n
 
     if scenario.batch_mu is not None or len(scenario.mu.values) > 1:
         return None
     mu = float(scenario.mu.values[0])
     limit = max_holdable_force_n(params, mu, scenario.direction)
+    hold = hold_limit_force_n(params, mu, scenario.direction)
     peak = max(scenario.demand_n.values)
     if peak <= limit:
         return None
-    return (f"the demand {peak / 1e3:g} kN is beyond the envelope at mu = {mu:g}, {scenario.direction}: the 12 V "
-            f"motor holds at most {limit / 1e3:.1f} kN there (ewb-mj statics: max_holdable_force_n), so the "
-            "self-energising wedge ran away; lower the demand")
+    where = f"the demand {peak / 1e3:g} kN is beyond the envelope at mu = {mu:g}, {scenario.direction}"
+    if peak > hold:
+        return (f"{where}: the 12 V motor holds at most {hold / 1e3:.1f} kN there (ewb-mj statics: hold limit), so "
+                "the self-energising wedge ran away; lower the demand")
+    return (f"{where}: above {limit / 1e3:.1f} kN the 12 V motor can hold a force (up to {hold / 1e3:.1f} kN) but "
+            "not bring it back down (ewb-mj statics: max holdable force), so a controller can lose the wedge; "
+            "lower the demand")
 
 
 def build_controller(controller_name: str, params, scenario: Scenario, voltage_v: float | None = None):
