@@ -486,13 +486,15 @@ def test_a_clamp_force_beyond_the_sensor_range_is_diagnosed(tmp_path, capsys):
     assert json.loads((tmp_path / "n" / "summary.json").read_text())["force_sensor_range"]["beyond_range"] is False
 
 
-@pytest.mark.parametrize("address, needle", [("tcp://127.0.0.1:9", "no Dask scheduler answered"),
+@pytest.mark.parametrize("address, needle", [("tcp://127.0.0.1:9", "no Dask scheduler answered within 2 s"),
                                              ("nonsense::", "not a scheduler address")])
 def test_a_scheduler_that_does_not_answer_is_one_line_and_writes_nothing(tmp_path, address, needle):
     """Port 9 (discard) has no listener here: distributed retries for its timeout and used to end
-    in a 51-line traceback; now one line within the stated 10 s (plus start-up), nothing written."""
+    in a 51-line traceback; now one line within --scheduler-timeout (default 10 s; 2 s here),
+    nothing written."""
     out = tmp_path / "S"
     result, seconds = _ewb(["sweep", "--scenario", "step", "--controller", "cascaded", "--duration", "0.05", "--mu",
-                            "0.2:0.4:2", "--backend", "dask", "--scheduler", address, "--out", str(out)], tmp_path)
+                            "0.2:0.4:2", "--backend", "dask", "--scheduler", address, "--scheduler-timeout", "2",
+                            "--out", str(out)], tmp_path)
     line = _assert_clean_failure(result, seconds, tmp_path, codes={2}, needle=needle)
     assert address in line and not out.exists()

@@ -147,9 +147,20 @@ def test_file_controller_appears_in_the_validation_outputs(user_file, params, tm
     metrics = write_report(run_validation(params, cfg, workers=1), tmp_path / "v", "tiny")
     rows = [c for c in metrics["cases"] if c["kind"] == "closed_loop"]
     assert rows and all(r["controller"] == spec for r in rows)
-    # Its fit is measured like a built-in's: a finite percentage (at most 100, a perfect match).
-    assert all(0.0 < r["fit_force_pct"] <= 100.0 for r in rows)
     assert spec in (tmp_path / "v" / "report.md").read_text()
+    # The oracle: the same step run here on both plants (the campaign's small-signal baseline:
+    # linear caliper, ideal screw; its seed, 1), the normalised fit
+    # 100 (1 - |y - y_hat| / |y - mean y|) written out with numpy: the report's number is it.
+    base = params.replace(caliper_stiffness_law="linear", screw_model="ideal")
+    for r in rows:
+        scenario = build_scenario("step", base, mu=r["mu"], direction=r["direction"])
+        runs = [batch_member(run_closed_loop(make_plant(kind, base, scenario, seed=1),
+                                             make_controller(spec, base), scenario), 0)["clamp_force_n"]
+                for kind in ("mujoco", "linear")]
+        y, y_hat = runs
+        expected = 100.0 * (1.0 - np.sqrt(np.sum((y - y_hat) ** 2)) / np.sqrt(np.sum((y - y.mean()) ** 2)))
+        assert r["fit_force_pct"] == pytest.approx(expected, abs=1e-9)
+        assert expected > 50.0  # the reduced model follows the step far better than its mean (81 %)
 
 
 def test_validate_cli_takes_and_checks_a_controller(user_file, tmp_path, capsys):

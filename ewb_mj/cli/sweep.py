@@ -30,8 +30,10 @@ from ewb_mj.studies.sweep import (
     BACKENDS,
     DEFAULT_MAX_CASES,
     MAX_CASES_LIMIT,
+    MAX_SCHEDULER_TIMEOUT_S,
     MAX_WORKERS,
     PLANTS,
+    SCHEDULER_TIMEOUT_S,
     CampaignSpec,
     count_cases,
     parse_range,
@@ -59,6 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="local: threads (batches run side by side; one batch on several threads when "
                         "fewer batches remain); dask: LocalCluster workers (default: CPU count; at most 64)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask: connect to this scheduler")
+    p.add_argument("--scheduler-timeout", type=finite_float, default=SCHEDULER_TIMEOUT_S, metavar="S",
+                   help=f"dask: how long to wait for --scheduler to answer, s (default {SCHEDULER_TIMEOUT_S:g}, "
+                        f"at most {MAX_SCHEDULER_TIMEOUT_S:g})")
     p.add_argument("--set", metavar="NAME=START:STOP:COUNT", action="append", default=[],
                    help="sweep (or, with one value, change) a parameter field of the plant (repeatable)")
     p.add_argument("--params", metavar="FILE.toml", type=Path, help="base parameter set (controller and plant)")
@@ -88,6 +93,9 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
         raise UsageError(f"--max-cases: must be in [1, {MAX_CASES_LIMIT}], got {args.max_cases}")
     if args.scheduler is not None and args.backend != "dask":
         raise UsageError("--scheduler: needs --backend dask")
+    if not 0 < args.scheduler_timeout <= MAX_SCHEDULER_TIMEOUT_S:
+        raise UsageError(f"--scheduler-timeout: must be in (0, {MAX_SCHEDULER_TIMEOUT_S:g}] s, "
+                         f"got {args.scheduler_timeout:g}")
     base_args = argparse.Namespace(params=args.params, set=[])
     base = params_from_args(base_args)
     try:
@@ -113,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     if args.metric not in result_columns(spec):
         raise UsageError(f"--metric: unknown results column {args.metric!r}")
     # A scheduler that does not answer is refused before the output folder exists.
-    client = connect_scheduler(args.scheduler) if args.scheduler is not None else None
+    client = connect_scheduler(args.scheduler, args.scheduler_timeout) if args.scheduler is not None else None
     try:
         out_dir = prepare_out_dir(args.out)
         t0 = time.perf_counter()

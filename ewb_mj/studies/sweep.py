@@ -87,6 +87,8 @@ __all__ = [
     "PLANTS",
     "STIFFNESS_FIELDS",
     "MAX_CASES_LIMIT",
+    "SCHEDULER_TIMEOUT_S",
+    "MAX_SCHEDULER_TIMEOUT_S",
 ]
 
 BACKENDS = ("local", "dask")
@@ -100,6 +102,9 @@ MAP_NAME = "robustness_map.png"
 DEFAULT_MAX_CASES = 10_000
 #: The most local threads or Dask workers a campaign may ask for.
 MAX_WORKERS = 64
+#: How long a sweep waits for ``--scheduler`` to answer by default, and at most, s.
+SCHEDULER_TIMEOUT_S = 10.0
+MAX_SCHEDULER_TIMEOUT_S = 600.0
 
 @dataclass(frozen=True)
 class Case:
@@ -499,21 +504,17 @@ def _run_local(spec: CampaignSpec, todo: list[tuple[int, ...]], results: Results
     return ran
 
 
-#: How long a sweep waits for ``--scheduler`` to answer, s.
-SCHEDULER_TIMEOUT_S = 10.0
-
-
-def connect_scheduler(address: str):
+def connect_scheduler(address: str, timeout_s: float = SCHEDULER_TIMEOUT_S):
     """A ``dask.distributed.Client`` of the scheduler at ``address``; :class:`InputError` in one
-    line when none answers within :data:`SCHEDULER_TIMEOUT_S` or the address is malformed."""
+    line when none answers within ``timeout_s`` or the address is malformed."""
     from dask.distributed import Client
 
     try:
-        return Client(address, timeout=f"{SCHEDULER_TIMEOUT_S}s")
+        return Client(address, timeout=f"{timeout_s}s")
     except (OSError, TimeoutError, ValueError) as exc:
         # distributed's own message spans many lines (every retry); one line names the address.
         kind = "not a scheduler address" if isinstance(exc, ValueError) else \
-            f"no Dask scheduler answered within {SCHEDULER_TIMEOUT_S:g} s"
+            f"no Dask scheduler answered within {timeout_s:g} s"
         raise InputError(f"--scheduler {address}: {kind}") from None
 
 
