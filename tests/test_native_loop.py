@@ -5,8 +5,8 @@ which steps the plant and the controller one control period at a time through
 their public interfaces. The compiled loop must give the same series to the last
 bit -- on the multibody and the reduced plant, faults and the fail-safe included --,
 stop a diverging run at the same step with the same message, hand a recorder the same
-frames and rows, and leave the runs it cannot take (batches, Python hooks, a plant with
-faults injected from outside) to the Python loop.
+frames and rows, and leave the runs it cannot take (Python hooks, a plant with faults injected
+from outside) to the Python loop. A batch (``mu-sweep``) runs as its members, each compiled.
 """
 
 from __future__ import annotations
@@ -154,3 +154,29 @@ def test_runs_it_cannot_take_go_to_the_python_loop(params):
     stuck = build_scenario("stuck-force-sensor-rising-demand", params)
     out, _, _ = _run(params, stuck, "cascaded", True)
     assert np.isfinite(out["diagnosis_time_s"][0])
+
+
+@pytest.mark.parametrize("kind", ["mujoco", "linear"])
+@pytest.mark.parametrize("controller", ["cascaded", "hybrid"])
+def test_a_batch_runs_as_its_members_compiled_and_gives_the_batch_loops_series(params, kind, controller):
+    """``mu-sweep`` (five mu values as one batch): each member compiled on a twin plant with its
+    columns of the batch's noise gives the batch Python loop's series to the last bit."""
+    scenario = build_scenario("mu-sweep", params, duration_s=0.25)
+    compiled, _, _ = _run(params, scenario, controller, True, kind, record_every=2)
+    python, _, _ = _run(params, scenario, controller, False, kind, record_every=2)
+    _assert_same(compiled, python)
+    assert compiled["clamp_force_n"].shape[1] == 5 and compiled["clamp_force_n"][-1].min() > 8e3
+
+
+def test_a_batch_whose_member_diverges_diverges_as_the_batch_loop_does(params):
+    """40 kN at mu = 1 is beyond the hold limit (33.6 kN): member 4 of the sweep runs away. The
+    member runs stop and the batch loop runs instead, from the same noise: same message, time
+    and partial series."""
+    scenario = build_scenario("mu-sweep", params, duration_s=0.4, demand_n=40e3)
+    errors = {}
+    for native in (True, False):
+        with pytest.raises(SimulationDiverged) as info:
+            _run(params, scenario, "cascaded", native, "linear")
+        errors[native] = info.value
+    assert str(errors[True]) == str(errors[False]) and "simulation 4" in str(errors[True])
+    _assert_same(errors[True].partial_series, errors[False].partial_series)

@@ -21,6 +21,7 @@ the run stops; the exception carries the rows recorded so far as ``partial_serie
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
@@ -84,6 +85,65 @@ def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int
         return ReducedPlant(params, batch_size=scenario.batch_size, control_period_s=control_period_s,
                             operating_clamp_force_n=operating, disc_mode=scenario.disc_mode, seed=seed, car=car)
     raise ValueError(f"unknown plant {kind!r}; known: {', '.join(PLANT_KINDS)}")
+
+
+class _ReplayedNoise:
+    """A sensor model's generator that hands out one member's columns of a batch's draws, in
+    order: a member's twin reads exactly the noise it would have read in the batch."""
+
+    def __init__(self, draws: np.ndarray) -> None:
+        self._draws, self._next = draws, 0
+
+    def standard_normal(self, shape: tuple[int, int, int]) -> np.ndarray:
+        start, self._next = self._next, self._next + shape[0]
+        return self._draws[start:self._next].copy()
+
+
+def _members_eligible(plant: BrakePlant, scenario: Scenario, on_sample, recorder) -> bool:
+    """Whether a batch runs as its members, each compiled on a twin plant (a ``mu-sweep`` on
+    the multibody or the reduced plant, no hook, no recording, no quarter car)."""
+    twin = getattr(plant, "member_twin", None)
+    return (twin is not None and scenario.batch_mu is not None and scenario.vehicle is None and on_sample is None
+            and recorder is None and not getattr(plant, "bindings_step", False) and plant.sensors.healthy)
+
+
+def _run_members(plant: BrakePlant, controller, scenario: Scenario, duration_s: float, *, record_every: int,
+                 mu_resolution: float, progress, fail_safe, hold, force_limit: bool) -> dict | None:
+    """A batch scenario as one compiled run per member, each on a twin of the plant with the
+    member's mu, the member's columns of the batch's sensor noise and the controller reset for
+    one simulation: the series the batch loop gives, to the last bit (each member's physics,
+    sensors and controller are independent of the others'), in a fraction of its time. None
+    (and the batch plant's noise stream as it was) when a member diverges: the batch loop then
+    runs, and diverges as it would. The batch plant ends in its members' states
+    (``adopt_member``); the controller is reset for the batch."""
+    from ewb_mj.plants.divergence import SimulationDiverged
+
+    b = plant.batch_size
+    n_steps = int(round(duration_s / plant.control_period_s))
+    rng = plant.sensors._rng
+    before = rng.bit_generator.state
+    draws = plant.sensors.draw_noise(2 + n_steps)  # the reset's and the start's readings, then one per step
+    series, twins = [], []
+    for m in range(b):
+        twin = plant.member_twin()
+        column = m if draws.shape[2] == b else 0  # a batch's common noise (a sweep's): one column for all
+        twin.sensors._rng = _ReplayedNoise(draws[:, :, column:column + 1])
+        member = dataclasses.replace(scenario, batch_mu=(scenario.batch_mu[m],))
+        report = None if progress is None else (lambda done, total, m=m: progress(m * total + done, b * total))
+        try:
+            series.append(run_closed_loop(twin, controller, member, duration_s=duration_s,
+                                          record_every=record_every, mu_resolution=mu_resolution, progress=report,
+                                          fail_safe=fail_safe, native=True, hold=hold, force_limit=force_limit))
+        except SimulationDiverged:
+            rng.bit_generator.state = before
+            return None
+        twins.append(twin)
+    for m, twin in enumerate(twins):  # the batch plant ends where its members did
+        plant.adopt_member(m, twin)
+    controller.reset(b)
+    out = {name: (series[0][name] if name == "t_s" else np.concatenate([s[name] for s in series], axis=-1))
+           for name in series[0]}
+    return out
 
 
 def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: dict) -> None:
@@ -173,6 +233,12 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     n_steps = int(round(duration / dt))
     n_rows = n_steps // record_every
 
+    if native and b > 1 and _members_eligible(plant, scenario, on_sample, recorder):
+        out = _run_members(plant, controller, scenario, duration, record_every=record_every,
+                           mu_resolution=mu_resolution, progress=progress, fail_safe=fail_safe, hold=hold,
+                           force_limit=force_limit)
+        if out is not None:
+            return out
     plant.reset()
     if hasattr(plant, "clear_faults"):
         plant.clear_faults()

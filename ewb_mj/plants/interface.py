@@ -107,6 +107,20 @@ class BrakePlant(ABC):
         self._load_torque_nm = np.asarray(value, dtype=float)
 
     # --- shared ---------------------------------------------------------------------
+    def adopt_member(self, member: int, twin: BrakePlant) -> None:
+        """Take ``twin``'s state (a plant of one simulation built as this one, e.g. by a
+        ``member_twin()``) as member ``member``'s: every per-simulation array (leading axis of
+        length B here, 1 there) and the time. Plants with more state extend it."""
+        for name, value in vars(twin).items():
+            mine = getattr(self, name, None)
+            if (isinstance(value, np.ndarray) and isinstance(mine, np.ndarray) and value.ndim >= 1
+                    and value.shape[0] == 1 and mine.shape == (self.batch_size, *value.shape[1:])):
+                if not mine.flags.writeable:
+                    mine = mine.copy()
+                    setattr(self, name, mine)
+                mine[member] = value[0]
+        self.time_s = twin.time_s
+
     def clear_faults(self) -> None:
         """Undo every injected fault: healthy sensors, full supply voltage."""
         self.sensors.clear_faults()

@@ -206,6 +206,24 @@ class MujocoPlant(BrakePlant):
         self._views = [caliper_views(mb, d) for mb, d in zip(self.models, self.data)]
         self.reset()
 
+    def member_twin(self) -> MujocoPlant:
+        """A plant of one simulation built as this one is (parameters, period, disc mode, car):
+        what a compiled run steps for one member of this batch."""
+        return MujocoPlant(self.params, 1, self.control_period_s, self.disc_mode, bindings_step=self.bindings_step,
+                           car=self.car)
+
+    def adopt_member(self, member: int, twin: MujocoPlant) -> None:
+        """:meth:`BrakePlant.adopt_member`, and the MuJoCo state: the data and the model fields
+        the loop sets every step (the friction rows' bounds, the shear springs)."""
+        super().adopt_member(member, twin)
+        model, source = self.models[member], twin.models[0]
+        mujoco.mj_copyData(self.data[member], model, twin.data[0])
+        for name in ("tendon_frictionloss", "dof_frictionloss", "tendon_stiffness", "tendon_damping",
+                     "tendon_lengthspring"):
+            getattr(model, name)[:] = getattr(source, name)
+        self._warnings_seen[member] = twin._warnings_seen[0]
+        self._steps = twin._steps
+
     # --- interface --------------------------------------------------------------------
     def reset(self, state: np.ndarray | None = None) -> Measurement:
         m = self.model

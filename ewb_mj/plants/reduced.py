@@ -111,6 +111,12 @@ class ReducedPlant(BrakePlant):
         self._disc = np.zeros(self.batch_size)
         self.reset()
 
+    def member_twin(self) -> ReducedPlant:
+        """A plant of one simulation built as this one is (parameters, period, operating point,
+        screw, disc mode, car): what a compiled run steps for one member of this batch."""
+        return ReducedPlant(self.params, 1, self.control_period_s, self.operating_clamp_force_n,
+                            self.screw_efficiency, self.disc_mode, car=self.car)
+
     def _discrete(self, mu_signed: float, flank: int) -> tuple[ReducedModel, np.ndarray, np.ndarray, np.ndarray]:
         key = (round(mu_signed, 12), flank)
         if key not in self._cache:
