@@ -43,7 +43,7 @@ from ewb_mj.plants.divergence import (
 )
 from ewb_mj.plants.interface import BrakePlant
 
-__all__ = ["run_closed_loop", "make_plant", "batch_member", "COLUMNS", "PLANT_KINDS"]
+__all__ = ["run_closed_loop", "make_plant", "batch_member", "runs_as_members", "COLUMNS", "PLANT_KINDS"]
 
 
 #: ``on_sample(t_s, plant, row)``: called after every recorded step; ``row`` maps
@@ -99,7 +99,7 @@ class _ReplayedNoise:
         return self._draws[start:self._next].copy()
 
 
-def _members_eligible(plant: BrakePlant, scenario: Scenario, on_sample, recorder) -> bool:
+def runs_as_members(plant: BrakePlant, scenario: Scenario, on_sample=None, recorder=None) -> bool:
     """Whether a batch runs as its members, each compiled on a twin plant (a ``mu-sweep`` on
     the multibody or the reduced plant, no hook, no recording, no quarter car)."""
     twin = getattr(plant, "member_twin", None)
@@ -233,7 +233,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     n_steps = int(round(duration / dt))
     n_rows = n_steps // record_every
 
-    if native and b > 1 and _members_eligible(plant, scenario, on_sample, recorder):
+    if native and b > 1 and runs_as_members(plant, scenario, on_sample, recorder):
         out = _run_members(plant, controller, scenario, duration, record_every=record_every,
                            mu_resolution=mu_resolution, progress=progress, fail_safe=fail_safe, hold=hold,
                            force_limit=force_limit)

@@ -289,7 +289,7 @@ def scenario_speeds(p: BrakeParameters, duration_s: float, repeats: int, bare_s_
     over bare ``mj_step`` of the same steps, and the loop that ran it."""
     from ewb_mj.controllers import make_controller
     from ewb_mj.loop.compiled import native_eligible
-    from ewb_mj.loop.runner import make_plant, run_closed_loop
+    from ewb_mj.loop.runner import make_plant, run_closed_loop, runs_as_members
     from ewb_mj.loop.scenarios import SCENARIO_NAMES, build_scenario
 
     out: dict = {}
@@ -302,7 +302,8 @@ def scenario_speeds(p: BrakeParameters, duration_s: float, repeats: int, bare_s_
                 continue
             plant = make_plant(kind, p, scenario)
             ctrl = make_controller("cascaded", p, **dict(scenario.controller_options))
-            compiled = native_eligible(plant, ctrl, scenario)  # before a run leaves a power loss behind
+            # Before a run leaves a power loss behind; a batch runs as its members, each compiled.
+            compiled = native_eligible(plant, ctrl, scenario) or runs_as_members(plant, scenario)
             run = lambda plant=plant, ctrl=ctrl, scenario=scenario, s=seconds: run_closed_loop(  # noqa: E731
                 plant, ctrl, scenario, duration_s=s)
             run()  # compile or load the kernels
