@@ -87,18 +87,6 @@ def make_plant(kind: str, params: BrakeParameters, scenario: Scenario, seed: int
     raise ValueError(f"unknown plant {kind!r}; known: {', '.join(PLANT_KINDS)}")
 
 
-class _ReplayedNoise:
-    """A sensor model's generator that hands out one member's columns of a batch's draws, in
-    order: a member's twin reads exactly the noise it would have read in the batch."""
-
-    def __init__(self, draws: np.ndarray) -> None:
-        self._draws, self._next = draws, 0
-
-    def standard_normal(self, shape: tuple[int, int, int]) -> np.ndarray:
-        start, self._next = self._next, self._next + shape[0]
-        return self._draws[start:self._next].copy()
-
-
 def runs_as_members(plant: BrakePlant, scenario: Scenario, on_sample=None, recorder=None) -> bool:
     """Whether a batch runs as its members, each compiled on a twin plant (a ``mu-sweep`` on
     the multibody or the reduced plant, no hook, no recording, no quarter car)."""
@@ -120,14 +108,13 @@ def _run_members(plant: BrakePlant, controller, scenario: Scenario, duration_s: 
 
     b = plant.batch_size
     n_steps = int(round(duration_s / plant.control_period_s))
-    rng = plant.sensors._rng
-    before = rng.bit_generator.state
+    before = plant.sensors.noise_state
     draws = plant.sensors.draw_noise(2 + n_steps)  # the reset's and the start's readings, then one per step
     series, twins = [], []
     for m in range(b):
         twin = plant.member_twin()
         column = m if draws.shape[2] == b else 0  # a batch's common noise (a sweep's): one column for all
-        twin.sensors._rng = _ReplayedNoise(draws[:, :, column:column + 1])
+        twin.sensors.replay(draws[:, :, column:column + 1])
         member = dataclasses.replace(scenario, batch_mu=(scenario.batch_mu[m],))
         report = None if progress is None else (lambda done, total, m=m: progress(m * total + done, b * total))
         try:
@@ -135,7 +122,7 @@ def _run_members(plant: BrakePlant, controller, scenario: Scenario, duration_s: 
                                           record_every=record_every, mu_resolution=mu_resolution, progress=report,
                                           fail_safe=fail_safe, native=True, hold=hold, force_limit=force_limit))
         except SimulationDiverged:
-            rng.bit_generator.state = before
+            plant.sensors.restore_noise(before)
             return None
         twins.append(twin)
     for m, twin in enumerate(twins):  # the batch plant ends where its members did

@@ -130,10 +130,37 @@ class SensorModel:
         """
         return self._rng.standard_normal((samples, 2, self._b))
 
+    def replay(self, draws: np.ndarray) -> None:
+        """From now on hand out ``draws`` (shape ``(samples, 2, B)``), in order, instead of new
+        draws: a batch member's twin reads exactly the noise it would have read in the batch."""
+        self._rng = _Replay(np.asarray(draws, dtype=float))
+
+    @property
+    def noise_state(self) -> dict:
+        """The noise generator's state (:meth:`restore_noise` puts it back)."""
+        return self._rng.bit_generator.state
+
+    def restore_noise(self, state: dict) -> None:
+        """Put the noise generator back to a :attr:`noise_state`."""
+        self._rng.bit_generator.state = state
+
     @property
     def healthy(self) -> bool:
         """No sensor fault injected."""
         return self.stuck_value_n is None and self.frozen_angle_rad is None and self.noise_scale == 1.0
+
+
+class _Replay:
+    """Stands in for a generator: hands out the rows of given standard normal draws, in order."""
+
+    def __init__(self, draws: np.ndarray) -> None:
+        self._draws, self._next = draws, 0
+
+    def standard_normal(self, shape: tuple[int, ...]) -> np.ndarray:
+        start, self._next = self._next, self._next + shape[0]
+        if self._next > self._draws.shape[0]:
+            raise IndexError(f"replayed sensor noise: {self._draws.shape[0]} samples, asked for {self._next}")
+        return self._draws[start:self._next].copy()
 
 
 #: The earlier name of :class:`SensorModel`.
