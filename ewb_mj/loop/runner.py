@@ -268,7 +268,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
         out["diagnosis_time_s"] = np.asarray(controller.diagnosis_time_s, dtype=float).copy()
         return out
     check_every = max(1, int(round(CHECK_INTERVAL_S / dt)))
-    force_limit_value = force_limit_n(plant.params.force_sensor_range_n) if force_limit else np.inf
+    force_limit_value = force_limit_n(plant.params.force_sensor_range_n)
     frames = set(frame_steps(n_steps, dt, record_every, recorder.frame_period_s).tolist()) if recorder else set()
     handed = 0  # rows handed to the recorder
     for k in range(n_steps):
@@ -296,7 +296,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
                     f"diverged at t = {(k + 1) * dt:.4f} s: non-finite state; the controller or the parameter set "
                     "gives an unstable loop", time_s=(k + 1) * dt, what="non-finite state",
                     setting="check the parameter set")
-            force = plant.clamp_force_n if force_limit else None
+            force = plant.clamp_force_n  # once per period: the check here, the recorded row below
             if force_limit and not np.all(np.abs(force) <= force_limit_value):  # every period, as compiled
                 member = int(np.argmax(~(np.abs(force) <= force_limit_value)))
                 raise member_diverged(member, (k + 1) * dt, beyond_force_limit(float(force[member]), force_limit_value),
@@ -315,7 +315,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
             else:
                 power, battery = plant.motor_power_w, plant.battery_current_a
             values = RecordedRow(
-                demand_n=demand, trajectory_n=controller.trajectory_n, clamp_force_n=plant.clamp_force_n,
+                demand_n=demand, trajectory_n=controller.trajectory_n, clamp_force_n=force,
                 clamp_force_measured_n=measurement.clamp_force_n, motor_angle_rad=x[:, 2],
                 motor_angle_measured_rad=measurement.motor_angle_rad, motor_speed_rad_s=x[:, 3],
                 motor_current_a=x[:, 4], motor_current_demand_a=controller.current_demand_a, motor_voltage_v=u,
