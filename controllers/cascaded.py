@@ -360,7 +360,7 @@ def cascaded_step(k, t_s, inner, demand_n, force_n, angle_rad, current_a, wheel_
     cascaded_after_force_loop(k, inner, current_a, voltage_v, current_demand_a)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def cascaded_closed_loop(k0, n, inner, run):  # pragma: no cover
     """:func:`ewb_mj.loop.compiled.run_steps` with the cascade (compiled once, cached)."""
     return run_steps(k0, n, cascaded_step, inner, run)

@@ -85,9 +85,10 @@ COLUMNS: tuple[str, ...] = ("t_s", *RecordedRow._fields)
 
 @numba.njit(cache=True, inline="always")
 def write_row(record, row, values):  # pragma: no cover
-    """Write a :class:`RecordedRow` of floats into ``record[row]`` (columns in field order)."""
+    """Write a :class:`RecordedRow` of floats into row ``row`` of ``record`` (fields, rows): one
+    contiguous series per field, which the run's output takes without a copy."""
     for j in range(len(values)):
-        record[row, j] = values[j]
+        record[j, row] = values[j]
 
 
 class LoopIndex(NamedTuple):
@@ -205,7 +206,7 @@ class ClosedLoopRun(NamedTuple):
     noise: np.ndarray  # (steps, 2, 1) standard normal draws (force, current)
     sensor_config: SensorConfig
     reading: np.ndarray  # (4, 1) the last measurement (force, angle, current, direction), updated
-    record: np.ndarray  # (rows, len(RecordedRow._fields))
+    record: np.ndarray  # (len(RecordedRow._fields), rows)
     row0: int  # the first row this block writes
     record_every: int
     power: PowerConfig
@@ -213,6 +214,7 @@ class ClosedLoopRun(NamedTuple):
     hold_config: HoldConfig
     plant: MultibodyRun | ReducedRun
     force_limit_n: float  # a clamp force beyond it ends the run (ewb_mj.plants.divergence.force_limit_n), N
+    scratch: np.ndarray  # (7, 1) the loop's working values (voltage, current demand, demand, true signals)
 
 
 class NativeParts(NamedTuple):
@@ -319,6 +321,16 @@ def _prepare_plant(plant, k, load_torque_nm):
 
 
 @numba.njit(cache=True, inline="always")
+def _all_finite(values):  # pragma: no cover
+    """Whether every entry of a 1-D array is finite (without a temporary array: the loop
+    runs without numba's reference counting, so it allocates nothing)."""
+    for j in range(values.shape[0]):
+        if not math.isfinite(values[j]):
+            return False
+    return True
+
+
+@numba.njit(cache=True, inline="always")
 def _region(plant, mu_index):  # pragma: no cover
     """The reduced plant's region now (mu, the disc's rotation, the flank of ``x_W``)."""
     rotation = int(np.sign(plant.disc[0]))
@@ -371,8 +383,7 @@ def _advance_plant(plant, k, motor_voltage_v, mu):
             # MuJoCo resets the data on a bad acceleration and only counts a warning.
             if np.sum(plant.warning_number) != plant.warnings_seen:
                 return DIVERGED
-            if not (np.all(np.isfinite(plant.qpos)) and np.all(np.isfinite(plant.qvel))
-                    and np.all(np.isfinite(plant.act))):
+            if not (_all_finite(plant.qpos) and _all_finite(plant.qvel) and _all_finite(plant.act)):
                 return DIVERGED
             return 0
         return impl
@@ -426,10 +437,9 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
     """
     reading, faults, plant = run.reading, run.faults, run.plant
     force_r, angle_r, current_r, direction_r = reading[0, 0:1], reading[1, 0:1], reading[2, 0:1], reading[3, 0:1]
-    voltage = np.zeros(1)
-    current_demand = np.zeros(1)
-    demand = np.zeros(1)
-    true_force, true_angle, true_current, true_disc = np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)
+    scratch = run.scratch
+    voltage, current_demand, demand = scratch[0], scratch[1], scratch[2]
+    true_force, true_angle, true_current, true_disc = scratch[3], scratch[4], scratch[5], scratch[6]
     row = run.row0
     u = 0.0
     for i in range(n):
@@ -468,7 +478,7 @@ def run_steps(k0, n, controller_step, arrays, run):  # pragma: no cover
             force_r[0] = faults.latch[0]
         if faults.angle_frozen_steps[k]:
             angle_r[0] = faults.latch[1]
-        if (k + 1) % run.record_every == 0 and row < run.record.shape[0]:
+        if (k + 1) % run.record_every == 0 and row < run.record.shape[1]:
             power = u * s.motor_current_a
             flag = 1.0 if run.diagnosis_flag[0] else 0.0
             holding = 1.0 if run.hold_state.holding[0] else 0.0

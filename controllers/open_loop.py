@@ -47,7 +47,7 @@ def open_loop_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a, whee
         arrays.trajectory_n[b] = demand_n[b]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def open_loop_closed_loop(k0, n, arrays, run):  # pragma: no cover
     """:func:`ewb_mj.loop.compiled.run_steps` with the open-loop step (compiled once, cached)."""
     return run_steps(k0, n, open_loop_step, arrays, run)

@@ -77,7 +77,7 @@ def plain_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a, wheel_di
     arrays.diagnosis_flag[0] = io[_FLAG] != 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def plain_closed_loop(k0, n, arrays, run):  # pragma: no cover - compiled
     """:func:`ewb_mj.controllers.closed_loop.run_steps` with :func:`plain_step` (compiled once, cached)."""
     return run_steps(k0, n, plain_step, arrays, run)

@@ -210,7 +210,7 @@ def _run_parts(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     n_rows = out["t_s"].shape[0]
     reading = np.array([measurement.clamp_force_n, measurement.motor_angle_rad, measurement.motor_current_a,
                         measurement.wheel_direction], dtype=float).reshape(4, 1)
-    record = np.zeros((n_rows, len(RecordedRow._fields)))
+    record = np.zeros((len(RecordedRow._fields), n_rows))
     times = np.arange(n_steps) * dt
     faults, mu_jump = FaultInjector(scenario, p, fail_safe).schedule(n_steps, dt)
     if scenario.batch_mu is not None:
@@ -229,6 +229,7 @@ def _run_parts(plant, controller, scenario, out: dict[str, np.ndarray], measurem
     stops = frame_steps(n_steps, dt, record_every, recorder.frame_period_s) if recorder else np.zeros(0, np.int64)
     demand = scenario.demand_n.sample(times)
     force_limit = force_limit_n(p.force_sensor_range_n) if force_limit else math.inf
+    scratch = np.zeros((7, 1))
     power_config = PowerConfig(float(p.supply_voltage_v), float(p.quiescent_current_a))
     row = 0
     k = 0
@@ -246,7 +247,7 @@ def _run_parts(plant, controller, scenario, out: dict[str, np.ndarray], measurem
             demand_n=demand, mu_steps=mu_steps, load_steps=load_steps, faults=faults,
             noise=plant.sensors.draw_noise(count), sensor_config=plant.sensors.config, reading=reading,
             record=record, row0=row, record_every=record_every, power=power_config, hold_state=hold.state,
-            hold_config=hold.config, plant=plant_run, force_limit_n=force_limit)
+            hold_config=hold.config, plant=plant_run, force_limit_n=force_limit, scratch=scratch)
         row0 = row
         done, row, status, u = parts.closed_loop(k, count, parts.arrays, run)
         controller.sample_index = k + done
@@ -293,13 +294,14 @@ def _run_parts(plant, controller, scenario, out: dict[str, np.ndarray], measurem
 def _hand_rows(recorder: SampleRecorder, record: np.ndarray, row0: int, row: int, dt: float,
                record_every: int) -> None:
     t = (np.arange(row0, row) + 1) * record_every * dt
-    recorder.rows(t, {name: record[row0:row, j] for j, name in enumerate(RecordedRow._fields)})
+    recorder.rows(t, {name: record[j, row0:row] for j, name in enumerate(RecordedRow._fields)})
 
 
 def _copy_record(out: dict[str, np.ndarray], record: np.ndarray, rows: int, dt: float,
                  record_every: int, plant_run=None) -> None:
+    # The record's series become the output's columns (views, no copy); rows past ``rows`` are cut by the caller.
     for j, name in enumerate(RecordedRow._fields):
-        out[name][:rows, 0] = record[:rows, j] if name != "diagnosis_flag" else record[:rows, j] != 0.0
+        out[name] = record[j, :, None] if name != "diagnosis_flag" else record[j, :, None] != 0.0
     out["t_s"][:rows] = (np.arange(rows) + 1) * record_every * dt
     vehicle = getattr(plant_run, "vehicle", None)
     if vehicle is not None:
