@@ -344,7 +344,7 @@ def startup_and_output(p: BrakeParameters, controller, duration_s: float, repeat
 
     from ewb_mj.loop.runner import COLUMNS, batch_member, run_closed_loop
     from ewb_mj.plants.multibody import MujocoPlant
-    from ewb_mj.studies.metrics import timeseries_csv
+    from ewb_mj.studies.metrics import timeseries_csv, timeseries_parquet
 
     def start() -> None:
         subprocess.run([sys.executable, "-m", "ewb_mj", "params", "--json"], check=True,
@@ -356,8 +356,11 @@ def startup_and_output(p: BrakeParameters, controller, duration_s: float, repeat
     series = batch_member(run_closed_loop(plant, controller, scenario), 0)
     timeseries_csv({k: (v[:10] if getattr(v, "ndim", 0) else v) for k, v in series.items()}, COLUMNS)  # warm-up
     wall, _ = _median_time(lambda: timeseries_csv(series, COLUMNS), repeats)
+    timeseries_parquet({k: (v[:10] if getattr(v, "ndim", 0) else v) for k, v in series.items()}, COLUMNS)
+    parquet_wall, _ = _median_time(lambda: timeseries_parquet(series, COLUMNS), repeats)
     rows = len(series["t_s"])
-    return {"startup_s": startup, "csv_rows": rows, "csv_columns": len(COLUMNS), "csv_rows_per_s": rows / wall}
+    return {"startup_s": startup, "csv_rows": rows, "csv_columns": len(COLUMNS), "csv_rows_per_s": rows / wall,
+            "parquet_rows_per_s": rows / parquet_wall}
 
 
 def format_table(r: dict) -> str:
@@ -400,7 +403,8 @@ def format_table(r: dict) -> str:
     o = r.get("output")
     if o:
         lines += ["", f"start-up (ewb-mj params --json): {o['startup_s']:.2f} s; timeseries.csv: "
-                  f"{o['csv_rows_per_s'] / 1e6:.2f} million rows of {o['csv_columns']} columns per s"]
+                  f"{o['csv_rows_per_s'] / 1e6:.2f} million rows of {o['csv_columns']} columns per s; "
+                  f"timeseries.parquet (--format parquet): {o['parquet_rows_per_s'] / 1e6:.2f} million"]
         s = o.get("shell_run")
         if s:
             lines.append(f"a {s['duration_s']:g} s multibody run from the shell: {s['wall_s']:.2f} s; bare mj_step "
