@@ -354,9 +354,10 @@ def startup_and_output(p: BrakeParameters, controller, duration_s: float, repeat
     scenario = _scenario(p, duration_s, 1)
     plant = MujocoPlant(p, 1, p.timestep_s, disc_mode=scenario.disc_mode)
     series = batch_member(run_closed_loop(plant, controller, scenario), 0)
-    timeseries_csv({k: (v[:10] if getattr(v, "ndim", 0) else v) for k, v in series.items()}, COLUMNS)  # warm-up
+    head = {k: (v[:10] if getattr(v, "ndim", 0) else v) for k, v in series.items()}
+    timeseries_csv(head, COLUMNS)  # warm-up
+    timeseries_parquet(head, COLUMNS)
     wall, _ = _median_time(lambda: timeseries_csv(series, COLUMNS), repeats)
-    timeseries_parquet({k: (v[:10] if getattr(v, "ndim", 0) else v) for k, v in series.items()}, COLUMNS)
     parquet_wall, _ = _median_time(lambda: timeseries_parquet(series, COLUMNS), repeats)
     rows = len(series["t_s"])
     return {"startup_s": startup, "csv_rows": rows, "csv_columns": len(COLUMNS), "csv_rows_per_s": rows / wall,
