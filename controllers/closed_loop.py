@@ -357,11 +357,7 @@ def reduced_force_n(plant, mu_index):  # pragma: no cover
 @numba.njit(cache=True, inline="always")
 def reduced_diverged(plant, k):  # pragma: no cover
     """Whether the reduced plant's state is not finite (checked every ``check_every`` steps)."""
-    if (k + 1) % plant.check_every == 0:
-        for j in range(plant.x.shape[0]):
-            if not math.isfinite(plant.x[j]):
-                return True
-    return False
+    return (k + 1) % plant.check_every == 0 and not _all_finite(plant.x)
 
 
 @numba.njit(cache=True, inline="always")
