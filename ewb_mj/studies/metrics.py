@@ -242,48 +242,32 @@ def summarize(series: dict[str, np.ndarray], scenario: Scenario, supply_voltage_
 
 def timeseries_csv(series: dict[str, np.ndarray], columns: tuple[str, ...]) -> str:
     """One simulation's series as CSV text: floats in their shortest exact form (they read
-    back to the same doubles), 0/1 for the flags.
+    back to the same doubles; ``NaN``, ``inf`` and ``-inf`` for the non-finite), 0/1 for the
+    flags.
 
-    Written by pyarrow's C++ CSV writer, in row blocks on every core (it releases the GIL):
-    about 0.8 million rows of 22 columns per second on this 2-core machine, against 65
-    thousand for Python string joins (``ewb-mj bench`` measures it).
+    Written by polars' CSV writer (Rust, the Ryu float formatter, on every core): 1.8 to 2.5
+    million rows of 22 columns per second on this 2-core machine, against 0.5 to 0.9 million
+    for pyarrow's C++ writer and 65 thousand for Python string joins (``ewb-mj bench``
+    measures it).
     """
-    import io
-    import os
-    from concurrent.futures import ThreadPoolExecutor
+    import polars as pl
 
-    import pyarrow.csv as pa_csv
+    frame = pl.DataFrame({name: _series_column(series[name]) for name in columns})
+    return frame.write_csv()
 
-    table = _timeseries_table(series, columns)
 
-    def block(args: tuple[int, int, bool]) -> bytes:
-        start, stop, header = args
-        buffer = io.BytesIO()
-        options = pa_csv.WriteOptions(include_header=header, quoting_style="none", quoting_header="none")
-        pa_csv.write_csv(table.slice(start, stop - start), buffer, options)
-        return buffer.getvalue()
-
-    rows = table.num_rows
-    parts = max(1, min(os.cpu_count() or 1, rows // 20_000))
-    edges = np.linspace(0, rows, parts + 1).astype(int)
-    jobs = [(int(a), int(b), i == 0) for i, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True))]
-    if parts == 1:
-        return block(jobs[0]).decode("ascii")
-    with ThreadPoolExecutor(parts) as pool:
-        return b"".join(pool.map(block, jobs)).decode("ascii")
+def _series_column(values) -> np.ndarray:
+    """A recorded series as written: contiguous float64 (no copy where it is already), int8
+    0/1 for a flag."""
+    value = np.asarray(values)
+    return value.astype(np.int8) if value.dtype == bool else np.ascontiguousarray(value, dtype=np.float64)
 
 
 def _timeseries_table(series: dict[str, np.ndarray], columns: tuple[str, ...]):
     """One simulation's series as a pyarrow table: float64 columns, int8 0/1 for the flags."""
     import pyarrow as pa
 
-    arrays = []
-    for name in columns:
-        value = np.asarray(series[name])
-        # A contiguous float64 column is handed to pyarrow without a copy.
-        arrays.append(pa.array(value.astype(np.int8) if value.dtype == bool
-                               else np.ascontiguousarray(value, dtype=np.float64)))
-    return pa.Table.from_arrays(arrays, names=list(columns))
+    return pa.Table.from_arrays([pa.array(_series_column(series[name])) for name in columns], names=list(columns))
 
 
 def timeseries_parquet(series: dict[str, np.ndarray], columns: tuple[str, ...]) -> bytes:

@@ -18,7 +18,8 @@ def _indexed(item: tuple[Callable, int, Any]) -> tuple[int, Any]:
 def map_in_processes(function: Callable[[Any], Any], cases: Sequence[Any], workers: int,
                      cost: Callable[[Any], float] | None = None,
                      progress: Callable[[Iterable, int], Iterable] | None = None) -> list[Any]:
-    """``[function(case) for case in cases]``, in ``workers`` forked processes (in this one for 1).
+    """``[function(case) for case in cases]``, in ``workers`` processes (in this one for 1);
+    ``function`` and the cases must pickle (a module-level function, plain data).
 
     ``cost(case)`` orders the queue, the costliest first, for a balanced pool; ``progress(iterable,
     total)`` wraps the results as they come (a progress bar). An interrupt (SIGINT, SIGTERM) or a
@@ -31,7 +32,10 @@ def map_in_processes(function: Callable[[Any], Any], cases: Sequence[Any], worke
         for i in wrap(order, len(order)):
             done[i] = function(cases[i])
     else:
-        pool = multiprocessing.get_context("fork").Pool(processes=workers)
+        # Workers come from a fresh server process, not forked from this one: a fork copies
+        # this process's thread pools (numba's, polars' CSV writer's) without their threads,
+        # and the first use in the child then waits forever.
+        pool = multiprocessing.get_context("forkserver").Pool(processes=workers)
         try:
             for i, result in wrap(pool.imap_unordered(_indexed, [(function, i, cases[i]) for i in order]),
                                   len(order)):
