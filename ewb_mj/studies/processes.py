@@ -33,8 +33,8 @@ def map_in_processes(function: Callable[[Any], Any], cases: Sequence[Any], worke
             done[i] = function(cases[i])
     else:
         # Workers come from a fresh server process, not forked from this one: a fork copies
-        # this process's thread pools (numba's, polars' CSV writer's) without their threads,
-        # and the first use in the child then waits forever.
+        # the thread pool of polars' CSV writer without its threads, and the child's first
+        # CSV then waits forever.
         pool = multiprocessing.get_context("forkserver").Pool(processes=workers)
         try:
             for i, result in wrap(pool.imap_unordered(_indexed, [(function, i, cases[i]) for i in order]),
