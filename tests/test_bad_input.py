@@ -345,7 +345,9 @@ def test_write_atomic_leaves_no_temporary_file_when_interrupted(tmp_path, monkey
 def test_signal_during_simulate_leaves_no_partial_file(tmp_path, signum, code):
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj", "simulate", "--scenario", "step", "--plant", "reduced",
+    # 30 s of the multibody plant: 4 s or more of simulation, so the run is under way a second on
+    # (the reduced plant's compiled loop runs 30 s in a tenth of a second and would be done).
+    proc = subprocess.Popen([sys.executable, "-m", "ewb_mj", "simulate", "--scenario", "step", "--plant", "multibody",
                              "--duration", "30", "--out", str(out), "--no-progress"], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

@@ -180,3 +180,27 @@ def test_a_batch_whose_member_diverges_diverges_as_the_batch_loop_does(params):
         errors[native] = info.value
     assert str(errors[True]) == str(errors[False]) and "simulation 4" in str(errors[True])
     _assert_same(errors[True].partial_series, errors[False].partial_series)
+
+
+def test_a_profile_sampled_at_once_gives_each_calls_value_to_the_bit():
+    # The compiled loop samples a scenario's profiles at every step at once (segment by
+    # segment at sorted times), the Python loop calls them once per step: the same doubles,
+    # steps (two breakpoints at one time), a step at the first breakpoint and times outside.
+    from ewb_mj.loop.scenarios import Profile
+
+    rng = np.random.default_rng(3)
+    for _ in range(400):
+        n = int(rng.integers(1, 7))
+        if rng.random() < 0.5:
+            times = np.sort(rng.choice([0.0, 0.05, 0.1, 0.1, 0.2, 1.0 / 3.0, 1.0], n))
+        else:
+            times = np.sort(rng.uniform(0.0, 1.0, n))
+        values = rng.normal(0.0, 1e4, n) * (rng.random(n) < 0.8)
+        profile = Profile(tuple(times.tolist()), tuple(values.tolist()))
+        if rng.random() < 0.5:
+            at = np.arange(int(rng.integers(2, 3000))) * float(rng.choice([1e-4, 1e-3, 0.0123]))
+        else:
+            at = rng.uniform(-0.2, 1.3, int(rng.integers(2, 300)))
+            at = np.sort(at) if rng.random() < 0.5 else at
+        expected = np.array([profile(float(t)) for t in at])
+        assert np.array_equal(profile.sample(at).view(np.int64), expected.view(np.int64)), profile

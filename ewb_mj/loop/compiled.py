@@ -117,21 +117,13 @@ def _reduced_run(plant, scenario, times: np.ndarray, mu_steps: np.ndarray) -> Re
     """The reduced plant's state and the discrete model of every region the run can visit:
     each mu of the run, each rotation the disc can have (the bench's speeds; a free disc's
     start and standstill), both flanks, from the plant's own discretisation (bit for bit)."""
-    mus, mu_index = np.unique(mu_steps, return_inverse=True)
+    mus, mu_index = _distinct(mu_steps)
     bench = scenario.disc_mode == "bench"
     disc_steps = scenario.disc_speed_rad_s.sample(times) if bench else np.zeros(times.shape[0])
     speeds = disc_steps if bench else np.array([plant.disc_speed_rad_s[0], 0.0])
-    rotations = np.unique(np.sign(np.append(speeds, plant.disc_speed_rad_s[0]))).astype(int).tolist()
+    rotations = _distinct(np.sign(np.append(speeds, plant.disc_speed_rad_s[0])))[0].astype(int).tolist()
     n = plant.true_state.shape[1]
-    shape = (len(mus) * 3 * 2,)
-    ad, bd, ed = np.zeros(shape + (n, n)), np.zeros(shape + (n,)), np.zeros(shape + (n,))
-    c0, f0 = np.zeros(shape + (n,)), np.zeros(shape)
-    for m, mu in enumerate(mus):
-        for rotation in rotations:
-            for flank_index, flank in enumerate((1, -1)):
-                model, a, b, e = plant._discrete(float(mu) * float(rotation) * flank, flank)
-                r = (m * 3 + rotation + 1) * 2 + flank_index
-                ad[r], bd[r], ed[r], c0[r], f0[r] = a, b, e, model.C[0], float(model.f[0])
+    ad, bd, ed, c0, f0 = plant.region_tables(mus, rotations)
     return ReducedRun(
         x=plant._x[0].copy(), scratch=np.empty(n), disc=np.array([plant._disc[0], plant._disc_angle[0]]),
         dt_s=float(plant.control_period_s),
@@ -139,6 +131,13 @@ def _reduced_run(plant, scenario, times: np.ndarray, mu_steps: np.ndarray) -> Re
         effective_radius_m=float(plant.params.effective_radius_m), mu_index_steps=mu_index.astype(np.int64),
         region_ad=ad, region_bd=bd, region_ed=ed, region_c0=c0, region_f0=f0,
         check_every=max(1, int(round(CHECK_INTERVAL_S / plant.control_period_s))))
+
+
+def _distinct(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(values, return_inverse=True)``, without its sort when every value is the first."""
+    if values.shape[0] and bool(np.all(values == values[0])):
+        return values[:1].copy(), np.zeros(values.shape[0], dtype=np.int64)
+    return np.unique(values, return_inverse=True)
 
 
 def _vehicle_run(plant, road, base, n_rows: int):

@@ -128,9 +128,10 @@ def _run_members(plant: BrakePlant, controller, scenario: Scenario, duration_s: 
     for m, twin in enumerate(twins):  # the batch plant ends where its members did
         plant.adopt_member(m, twin)
     controller.reset(b)
-    out = {name: (series[0][name] if name == "t_s" else np.concatenate([s[name] for s in series], axis=-1))
-           for name in series[0]}
-    return out
+    # Each member's series side by side, (T, B): a stack of contiguous copies, seen transposed.
+    return {name: (series[0][name] if name == "t_s" else
+                   np.stack([np.ravel(s[name]) for s in series]).T if series[0][name].ndim == 2 else
+                   np.concatenate([s[name] for s in series])) for name in series[0]}
 
 
 def _apply_scenario(plant: BrakePlant, scenario: Scenario, t_s: float, state: dict) -> None:
@@ -240,9 +241,12 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     measurement = plant.measure()
     from ewb_mj.plants.multibody import SimulationDiverged
 
-    out = {name: np.zeros((n_rows, b)) for name in COLUMNS if name != "t_s"}
+    compiled = native and native_eligible(plant, controller, scenario, on_sample=on_sample)
+    # The compiled loop's record becomes the columns (views): only the Python loop fills these.
+    out = dict.fromkeys(COLUMNS) if compiled else {name: np.zeros((n_rows, b)) for name in COLUMNS}
     out["t_s"] = np.zeros(n_rows)
-    out["diagnosis_flag"] = np.zeros((n_rows, b), dtype=bool)
+    if not compiled:
+        out["diagnosis_flag"] = np.zeros((n_rows, b), dtype=bool)
     row_i = 0
     # Fast path for the plant's own power bookkeeping (same formulas as BrakePlant).
     own_power = (type(plant).battery_current_a is BrakePlant.battery_current_a
@@ -257,7 +261,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
     supervisor = StandstillHold(b, dt, hold)
     if road is not None:
         road.add_columns(out, n_rows)
-    if native and native_eligible(plant, controller, scenario, on_sample=on_sample):
+    if compiled:
         try:
             run_native(plant, controller, scenario, out, measurement, n_steps=n_steps, record_every=record_every,
                        mu_resolution=float(mu_resolution), progress=progress, hold=supervisor,

@@ -77,11 +77,30 @@ class Profile:
         t, v = np.asarray(self.times_s), np.asarray(self.values)
         if len(t) == 1:
             return np.full(times.shape, v[0])
+        if times.ndim == 1 and times.shape[0] > 1 and bool(np.all(times[1:] >= times[:-1])):
+            return self._sample_sorted(times)
         i = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
         t0, t1, v0, v1 = t[i - 1], t[i], v[i - 1], v[i]
         with np.errstate(divide="ignore", invalid="ignore"):
             inner = np.where(t1 == t0, v1, v0 + (v1 - v0) * (times - t0) / (t1 - t0))
         return np.where(times <= t[0], v[0], np.where(times >= t[-1], v[-1], inner))
+
+    def _sample_sorted(self, times: np.ndarray) -> np.ndarray:
+        """:meth:`sample` at non-decreasing times (a run's steps): segment by segment on
+        slices, each value from the scalar formula of :meth:`__call__`."""
+        t, v = self.times_s, self.values
+        out = np.empty(times.shape)
+        first = int(np.searchsorted(times, t[0], side="right"))  # times[:first] <= t[0]
+        last = int(np.searchsorted(times, t[-1], side="left"))  # times[last:] >= t[-1]
+        out[last:] = v[-1]
+        out[:first] = v[0]  # at t[0] the first value, as in __call__ (also where t[0] == t[-1])
+        for i in range(1, len(t)):
+            start = max(first, int(np.searchsorted(times, t[i - 1], side="left")))
+            stop = min(last, int(np.searchsorted(times, t[i], side="left")))
+            if stop > start:  # t[i-1] <= times < t[i]
+                t0, t1, v0, v1 = t[i - 1], t[i], v[i - 1], v[i]
+                out[start:stop] = v0 + (v1 - v0) * (times[start:stop] - t0) / (t1 - t0)
+        return out
 
     def constant_segments(self, end_s: float) -> list[tuple[float, float, float]]:
         """``(start_s, end_s, value)`` of the intervals where the profile is constant."""

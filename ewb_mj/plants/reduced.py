@@ -91,11 +91,15 @@ class ReducedPlant(BrakePlant):
         reduced model has no stick: at a hold its screw keeps sliding.
     disc_mode : ``"bench"`` (disc speed held) or ``"free"`` (rig inertia braked).
     seed : sensor noise seed.
+    car : the quarter car of ``disc_mode="vehicle"``.
+    models_from : a plant built with the same parameters, period, operating point and screw
+        whose discrete models this one shares (a batch member's twin).
     """
 
     def __init__(self, params: BrakeParameters, batch_size: int = 1, control_period_s: float = 1e-4,
                  operating_clamp_force_n: float = 10e3, screw_efficiency: float | None = None, disc_mode: str = "bench",
-                 seed: int | None = 0, car: QuarterCar | None = None) -> None:
+                 seed: int | None = 0, car: QuarterCar | None = None, *,
+                 models_from: ReducedPlant | None = None) -> None:
         super().__init__(params, batch_size, control_period_s, seed)
         if disc_mode not in ("bench", "free", "vehicle"):
             raise ValueError(f"disc_mode: must be bench, free or vehicle, got {disc_mode!r}")
@@ -107,6 +111,14 @@ class ReducedPlant(BrakePlant):
         self.screw_efficiency = None if screw_efficiency is None else float(screw_efficiency)
         self.disc_mode = disc_mode
         self._cache: dict[tuple[float, int], tuple[ReducedModel, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._region_tables: dict[tuple[bytes, tuple[int, ...]], tuple[np.ndarray, ...]] = {}
+        if models_from is not None:  # a twin built as that plant is: its discrete models, not recomputed
+            same = (models_from.params == params and models_from.control_period_s == self.control_period_s
+                    and models_from.operating_clamp_force_n == self.operating_clamp_force_n
+                    and models_from.screw_efficiency == self.screw_efficiency)
+            if not same:
+                raise ValueError("models_from: a plant with other parameters, period, operating point or screw")
+            self._cache, self._region_tables = models_from._cache, models_from._region_tables
         self._x = np.zeros((self.batch_size, 5))
         self._disc = np.zeros(self.batch_size)
         self.reset()
@@ -115,7 +127,7 @@ class ReducedPlant(BrakePlant):
         """A plant of one simulation built as this one is (parameters, period, operating point,
         screw, disc mode, car): what a compiled run steps for one member of this batch."""
         return ReducedPlant(self.params, 1, self.control_period_s, self.operating_clamp_force_n,
-                            self.screw_efficiency, self.disc_mode, car=self.car)
+                            self.screw_efficiency, self.disc_mode, car=self.car, models_from=self)
 
     def _discrete(self, mu_signed: float, flank: int) -> tuple[ReducedModel, np.ndarray, np.ndarray, np.ndarray]:
         key = (round(mu_signed, 12), flank)
@@ -129,6 +141,30 @@ class ReducedPlant(BrakePlant):
             ad, bd, ed = model.discretize(self.control_period_s)
             self._cache[key] = (model, ad, bd[:, 0], ed)
         return self._cache[key]
+
+    def region_tables(self, mus: np.ndarray, rotations: list[int]) -> tuple[np.ndarray, ...]:
+        """The discrete model of every region a compiled run can visit, stacked: ``(Ad, Bd, ed,
+        C_F, f_F)`` of each mu of ``mus`` (unsigned), disc rotation of ``rotations`` (-1, 0, 1)
+        and flank (forward, backward), at row ``(m * 3 + rotation + 1) * 2 + flank_index``
+        (rows of rotations not listed are zero). From :meth:`_discrete`, bit for bit; the
+        last few tables are kept (a run repeated reuses them; the compiled loop only reads them)."""
+        key = (mus.tobytes(), tuple(rotations))
+        if key in self._region_tables:
+            return self._region_tables[key]
+        n = self._x.shape[1]
+        shape = (len(mus) * 3 * 2,)
+        ad, bd, ed = np.zeros(shape + (n, n)), np.zeros(shape + (n,)), np.zeros(shape + (n,))
+        c0, f0 = np.zeros(shape + (n,)), np.zeros(shape)
+        for m, mu in enumerate(mus.tolist()):
+            for rotation in rotations:
+                for flank_index, flank in enumerate((1, -1)):
+                    model, a, b, e = self._discrete(float(mu) * float(rotation) * flank, flank)
+                    r = (m * 3 + rotation + 1) * 2 + flank_index
+                    ad[r], bd[r], ed[r], c0[r], f0[r] = a, b, e, model.C[0], float(model.f[0])
+        if len(self._region_tables) >= 8:
+            self._region_tables.pop(next(iter(self._region_tables)))
+        self._region_tables[key] = (ad, bd, ed, c0, f0)
+        return self._region_tables[key]
 
     def _regions(self) -> list[tuple[float, int]]:
         flank = np.where(self._x[:, 0] >= 0.0, 1, -1)
