@@ -151,3 +151,33 @@ def test_earlier_scenario_names_still_work_with_a_one_line_notice(tmp_path, caps
     assert code == 0
     assert err.strip().splitlines() == ["ewb-mj: note: scenario sensor-noisy is now noisy-force-sensor"]
     assert json.loads((out / "summary.json").read_text())["scenario"]["name"] == "noisy-force-sensor"
+
+
+def test_the_command_line_keeps_freed_memory_for_the_next_arrays():
+    # glibc hands large freed blocks back to the OS at once, so every run's series fault their
+    # pages in anew; the command line keeps them (counted by the kernel: minor page faults).
+    code = """
+import resource, sys
+import numpy as np
+if sys.argv[1] == "keep":
+    from ewb_mj.cli.main import keep_freed_memory
+    keep_freed_memory()
+def faults():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(3):
+    a = [np.ones(2_000_000) for _ in range(4)]
+    del a
+before = faults()
+for _ in range(20):
+    a = [np.ones(2_000_000) for _ in range(4)]  # 64 MB of series a run
+    del a
+print(faults() - before)
+"""
+    counts = {}
+    for mode in ("keep", "default"):
+        out = subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True, check=True)
+        counts[mode] = int(out.stdout.strip())
+    if sys.platform != "linux" or counts["default"] < 1000:
+        pytest.skip(f"this allocator keeps freed blocks anyway ({counts})")
+    # The default maps every 16 MB block afresh (tens of thousands of faults here); kept memory, none.
+    assert counts["keep"] < counts["default"] / 100, counts
