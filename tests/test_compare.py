@@ -103,7 +103,7 @@ def test_bad_measurement_is_one_line(tmp_path, capsys, text, needle, line):
     (["--columns", "t=time,demand"], "expected ROLE=COLUMN"),
     (["--columns", "t=time,torque=x"], "unknown role 'torque'"),
     (["--columns", "t=time,demand=F_soll"], "at least one measured channel"),
-    (["--plant", "mujoco"], "must be multibody | reduced | both"),
+    (["--plant", "mujoco"], "must be multibody, reduced or both"),
     (["--mu", "2"], "--mu"),
     (["--trajectory-mode", "sport"], "--trajectory-mode"),
 ])

@@ -42,6 +42,19 @@ def plant_option(value: str) -> str:
     raise argparse.ArgumentTypeError(f"must be multibody or reduced, got {value!r}")
 
 
+def plant_kinds(value: str, *, reduced_first: bool = False) -> tuple[str, ...]:
+    """The plant kinds of a ``--plant`` that takes ``multibody``, ``reduced`` or ``both``
+    (``both``: multibody first, or reduced first if ``reduced_first``). Raises
+    :class:`UsageError` naming the choices for anything else."""
+    if value == "both":
+        kinds = tuple(PLANT_NAMES.values())
+        return kinds[::-1] if reduced_first else kinds
+    if value in PLANT_NAMES:
+        return (PLANT_NAMES[value],)
+    hint = " (the plant names are multibody and reduced)" if value in DEPRECATED_PLANT_NAMES else ""
+    raise UsageError(f"--plant: must be multibody, reduced or both, got {value!r}{hint}")
+
+
 def scenario_option(value: str) -> str:
     """``--scenario`` as an argparse type: an earlier scenario name still works, with a
     one-line notice on stderr (:data:`ewb_mj.loop.scenarios.DEPRECATED_SCENARIO_NAMES`)."""

@@ -13,6 +13,7 @@ from ewb_mj.cli.common import (
     finite_float,
     output_path,
     params_from_args,
+    plant_kinds,
     prepare_out_dir,
     write_atomic,
 )
@@ -20,8 +21,6 @@ from ewb_mj.files import InputError
 
 __all__ = ["register", "run"]
 
-#: ``--plant`` values: name -> the plant kinds run.
-PLANT_CHOICES = {"multibody": ("mujoco",), "reduced": ("linear",), "both": ("mujoco", "linear")}
 REPORT_NAME, METRICS_NAME, PLOT_NAME = "report.md", "metrics.json", "comparison.png"
 
 
@@ -52,11 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from ewb_mj.studies.compare import CHANNELS, MeasuredSeries, compare_measurement, plot_comparison, report_markdown
 
     params = params_from_args(args)
-    if args.plant not in PLANT_CHOICES:
-        known = " | ".join(PLANT_CHOICES)
-        raise UsageError(f"--plant: must be {known}, got {args.plant!r}" +
-                         (" (the plant names are multibody and reduced)" if args.plant in ("mujoco", "linear")
-                          else ""))
+    kinds = plant_kinds(args.plant)
     if args.direction not in ("forward", "backward"):
         raise UsageError(f"--direction: must be forward or backward, got {args.direction!r}")
     if not 0.0 <= args.mu <= 1.5:
@@ -92,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--controller: {exc}") from None
     out = prepare_out_dir(args.out)
     result = compare_measurement(params, measurement, args.controller, args.mu, args.direction,
-                                 PLANT_CHOICES[args.plant], args.seed, args.trajectory_mode)
+                                 kinds, args.seed, args.trajectory_mode)
     metrics = result["metrics"]
     write_atomic(out / METRICS_NAME, dumps(metrics) + "\n")
     write_atomic(out / PLOT_NAME, plot_comparison(result))

@@ -16,7 +16,6 @@ skipped with a note. PNGs are written atomically (matplotlib, Agg backend).
 from __future__ import annotations
 
 import argparse
-import io
 import math
 
 import numpy as np
@@ -33,6 +32,7 @@ from ewb_mj.cli.common import (
     write_atomic,
 )
 from ewb_mj.loop.scenarios import PLANT_KINDS, build_scenario
+from ewb_mj.studies.plotting import headless_pyplot, png_bytes
 
 __all__ = ["register", "run", "FIGURES"]
 
@@ -77,12 +77,6 @@ def _figure_list(text: str) -> list[int]:
     if not out:
         raise UsageError("--figures: give at least one figure number")
     return out
-
-
-def _png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    return buf.getvalue()
 
 
 def _mu_sweep_figure(plt, series: dict, scenario, title: str):
@@ -141,10 +135,7 @@ def run(args: argparse.Namespace) -> int:
         check_controller("--controller", args.controller)
     out = prepare_out_dir(args.out)
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = headless_pyplot()
 
     from ewb_mj.controllers import ControllerSpecError, make_controller
 
@@ -171,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
             if number == 19:
                 title += ", nonlinear caliper"
             fig = _cascaded_figure(plt, batch_member(series, 0), title, with_position=(number == 19))
-        write_atomic(out / filename, _png(fig))
+        write_atomic(out / filename, png_bytes(fig, close=False))
         plt.close(fig)
         peak = float(np.max(series["battery_current_a"]))
         print(f"Fig. {number}: wrote {out / filename} (peak battery current {peak:.1f} A)")

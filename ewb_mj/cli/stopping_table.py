@@ -15,13 +15,13 @@ from ewb_mj.cli.common import (
     finite_float,
     output_path,
     params_from_args,
+    plant_kinds,
     prepare_out_dir,
     write_atomic,
 )
 
 __all__ = ["register", "run"]
 
-PLANTS = {"reduced": ("linear",), "multibody": ("mujoco",), "both": ("linear", "mujoco")}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -54,8 +54,7 @@ def run(args: argparse.Namespace) -> int:
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     for spec in controllers:
         check_controller("--controllers", spec)
-    if args.plant not in PLANTS:
-        raise UsageError(f"--plant: must be reduced, multibody or both, got {args.plant!r}")
+    kinds = plant_kinds(args.plant, reduced_first=True)
     try:
         lags = [float(x) for x in args.lags.split(",") if x.strip()]
     except ValueError:
@@ -64,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--lags: every lag must be in [0.001, 1] s, got {args.lags}")
     if not 1 <= args.workers <= 64:
         raise UsageError(f"--workers: must be in [1, 64], got {args.workers}")
-    cases = stopping_cases(args.speed_kmh, surfaces, controllers, PLANTS[args.plant], lags)
+    cases = stopping_cases(args.speed_kmh, surfaces, controllers, kinds, lags)
     out = prepare_out_dir(args.out)
     show = sys.stderr.isatty()
 

@@ -31,9 +31,9 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from ewb_mj.model.params import BrakeParameters, ParameterError, caliper_spring_force_n
+from ewb_mj.model.params import BrakeParameters, caliper_spring_force_n
 from ewb_mj.plants.divergence import CHECK_INTERVAL_S, force_limit_n
-from ewb_mj.plants.interface import BrakePlant, Measurement, SensorModel
+from ewb_mj.plants.interface import BrakePlant, Measurement, SensorModel, substeps_per_period
 from ewb_mj.plants.kernels import (
     CaliperViews,
     PadState,
@@ -172,14 +172,7 @@ class BatchMujocoPlant(BrakePlant):
             if (other.nq, other.nv, other.nu, other.na, other.nsensordata, other.ntendon) != (
                     m.nq, m.nv, m.nu, m.na, m.nsensordata, m.ntendon):
                 raise ValueError("member_params: the parameter sets compile to models of different sizes")
-        n_sub = control_period_s / m.opt.timestep
-        if abs(n_sub - round(n_sub)) > 1e-6 or round(n_sub) < 1:
-            # The timestep is the user's (a parameter), the control period the loop's: bad input.
-            raise ParameterError(
-                f"timestep_s: {m.opt.timestep:g} s does not divide the control period {control_period_s:g} s "
-                "into whole steps (use the period divided by a whole number, e.g. 5e-5 s)"
-            )
-        self.substeps = int(round(n_sub))
+        self.substeps = substeps_per_period(m.opt.timestep, control_period_s)
         if nthread is None:
             nthread = min(b, os.cpu_count() or 1)
         self.batch = mjbatch.Batch(m, b, nthread=int(nthread))

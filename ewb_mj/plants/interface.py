@@ -15,10 +15,10 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from ewb_mj.model.params import BrakeParameters
+from ewb_mj.model.params import BrakeParameters, ParameterError
 from ewb_mj.plants.sensors import ForceSensor, Measurement, SensorModel
 
-__all__ = ["Measurement", "BrakePlant", "STATE_NAMES", "SensorModel", "ForceSensor"]
+__all__ = ["Measurement", "BrakePlant", "STATE_NAMES", "SensorModel", "ForceSensor", "substeps_per_period"]
 
 STATE_NAMES = ("wedge_position_m", "wedge_velocity_m_s", "motor_angle_rad", "motor_speed_rad_s", "motor_current_a")
 
@@ -158,3 +158,18 @@ class BrakePlant(ABC):
     def battery_current_a(self) -> np.ndarray:
         """Battery current: motor power over the supply voltage plus the quiescent current, A."""
         return self.motor_power_w / self.params.supply_voltage_v + self.params.quiescent_current_a
+
+
+def substeps_per_period(timestep_s: float, control_period_s: float) -> int:
+    """Physics steps per control period: ``control_period_s / timestep_s``, a whole number.
+
+    Raises :class:`ewb_mj.model.params.ParameterError` when the timestep (the user's, a
+    parameter) does not divide the control period (the loop's) into whole steps.
+    """
+    n_sub = control_period_s / timestep_s
+    if abs(n_sub - round(n_sub)) > 1e-6 or round(n_sub) < 1:
+        raise ParameterError(
+            f"timestep_s: {timestep_s:g} s does not divide the control period {control_period_s:g} s "
+            "into whole steps (use the period divided by a whole number, e.g. 5e-5 s)"
+        )
+    return int(round(n_sub))

@@ -35,7 +35,7 @@ import numpy as np
 
 from ewb_mj.files import InputError
 from ewb_mj.model.mjcf import caliper_mjcf
-from ewb_mj.model.params import BrakeParameters, ParameterError
+from ewb_mj.model.params import BrakeParameters
 from ewb_mj.plants.divergence import (
     CHECK_INTERVAL_S,
     FORCE_LIMIT_SETTING,
@@ -45,7 +45,7 @@ from ewb_mj.plants.divergence import (
     force_limit_n,
     member_diverged,
 )
-from ewb_mj.plants.interface import BrakePlant, Measurement
+from ewb_mj.plants.interface import BrakePlant, Measurement, substeps_per_period
 from ewb_mj.plants.kernels import (
     SEAM_PROBLEM,
     PadState,
@@ -167,14 +167,7 @@ class MujocoPlant(BrakePlant):
         self.models += [copy.deepcopy(self.models[0]) for _ in range(self.batch_size - 1)]
         self.model = self.models[0]
         m = self.model
-        n_sub = control_period_s / m.opt.timestep
-        if abs(n_sub - round(n_sub)) > 1e-6 or round(n_sub) < 1:
-            # The timestep is the user's (a parameter), the control period the loop's: bad input.
-            raise ParameterError(
-                f"timestep_s: {m.opt.timestep:g} s does not divide the control period {control_period_s:g} s "
-                "into whole steps (use the period divided by a whole number, e.g. 5e-5 s)"
-            )
-        self.substeps = int(round(n_sub))
+        self.substeps = substeps_per_period(m.opt.timestep, control_period_s)
         self.disc_mode = disc_mode
         self._disc_act = m.actuator("disc_speed").id
         self._motor_act = m.actuator("motor").id

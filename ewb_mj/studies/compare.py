@@ -26,7 +26,6 @@ within one of its sample intervals either way.
 from __future__ import annotations
 
 import dataclasses
-import io
 import math
 from dataclasses import dataclass, field
 
@@ -36,6 +35,7 @@ from ewb_mj.loop.demand import ROLES, with_demand
 from ewb_mj.loop.scenarios import Profile, build_scenario
 from ewb_mj.model.params import BrakeParameters
 from ewb_mj.studies.metrics import fit_percent
+from ewb_mj.studies.plotting import headless_pyplot, png_bytes
 
 __all__ = ["MeasuredSeries", "CHANNELS", "MAX_DELAY_S", "held_demand_profile", "delay_estimate_s", "channel_metrics",
            "replay", "compare_measurement", "report_markdown", "plot_comparison"]
@@ -206,10 +206,7 @@ def report_markdown(metrics: dict, plot_name: str | None) -> str:
 
 def plot_comparison(result: dict) -> bytes:
     """A PNG: per channel, measured and simulated against time, and their difference."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = headless_pyplot()
 
     series, metrics = result["series"], result["metrics"]
     roles = list(series["measured"])
@@ -236,7 +233,4 @@ def plot_comparison(result: dict) -> bytes:
     fig.suptitle(f"{metrics['measured']}: {metrics['controller']}, mu = {metrics['mu']:g}, {metrics['direction']}",
                  fontsize=10)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    return buffer.getvalue()
+    return png_bytes(fig)

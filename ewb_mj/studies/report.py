@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ewb_mj.files import dumps, write_atomic
+from ewb_mj.studies.plotting import headless_pyplot, png_bytes
 
 __all__ = ["summarise", "write_report", "FIT_REGION_PCT"]
 
@@ -158,16 +159,11 @@ def _fmt(x: float, spec: str = ".2f") -> str:
 
 def _save_png(fig, path: Path) -> None:
     """A figure as a PNG, written atomically."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    write_atomic(path, buf.getvalue())
+    write_atomic(path, png_bytes(fig, close=False))
 
 
 def _plots(results: list[dict], out: Path) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = headless_pyplot()
 
     names = []
     lin = [r for r in results if r["kind"] == "linearisation" and r.get("holdable") and r.get("settled", True)

@@ -10,7 +10,6 @@ actuator), each with the same ABS (retuned for the lag) and without it. The figu
 
 from __future__ import annotations
 
-import io
 import math
 from collections.abc import Callable, Iterable
 
@@ -18,6 +17,7 @@ import numpy as np
 
 from ewb_mj.loop.scenarios import build_scenario
 from ewb_mj.model.params import BrakeParameters
+from ewb_mj.studies.plotting import headless_pyplot, png_bytes
 from ewb_mj.studies.processes import map_in_processes
 from ewb_mj.studies.stopping import stopping_metrics
 
@@ -123,10 +123,7 @@ def table_markdown(rows: list[dict], speed_kmh: float) -> str:
 
 def plot_stops(series: dict, speed_kmh: float) -> bytes:
     """A PNG: speed, slip and clamp force against distance, dry (left) and ice (right)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = headless_pyplot()
 
     fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex="col")
     for col, surface in enumerate(("dry", "ice")):
@@ -149,7 +146,4 @@ def plot_stops(series: dict, speed_kmh: float) -> bytes:
         for ax in axes[:, col]:
             ax.grid(alpha=0.3)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    return buffer.getvalue()
+    return png_bytes(fig, dpi=100)

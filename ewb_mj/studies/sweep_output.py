@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ewb_mj.files import InputError
+from ewb_mj.studies.plotting import headless_pyplot, png_bytes
 
 __all__ = ["ResultsFile", "read_results", "plot_robustness_map", "check_campaign_file", "campaign_hash",
            "RESULTS_NAME", "CAMPAIGN_NAME", "CASE_COLUMNS"]
@@ -127,10 +128,7 @@ def plot_robustness_map(columns: list[str], rows: list[list[str]], spec, metric:
     unstable cases are crossed out, marginal ones circled. A sweep over one axis only
     (one mu or one stiffness scale) is drawn as a line plot against that axis.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = headless_pyplot()
 
     col = {c: i for i, c in enumerate(columns)}
     mus, scales = sorted(set(spec.mu)), sorted(set(spec.stiffness_scale))
@@ -172,18 +170,12 @@ def plot_robustness_map(columns: list[str], rows: list[list[str]], spec, metric:
         ax.set_title(f"{spec.controller}, {spec.scenario}, {direction}")
     fig.suptitle(f"{metric} (x: unstable, o: linearised loop unstable)", fontsize=9)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
 
 
 def _line_plot(col: dict, rows: list[list[str]], spec, metric: str, mus: list[float], scales: list[float]) -> bytes:
     """A 1-D sweep: ``metric`` against the swept axis, one line per direction."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = headless_pyplot()
 
     along_mu = len(mus) > 1 or len(scales) == 1
     axis, label = ("mu", "friction coefficient mu") if along_mu else ("stiffness_scale", "caliper stiffness scale")
@@ -219,10 +211,7 @@ def _line_plot(col: dict, rows: list[list[str]], spec, metric: str, mus: list[fl
     ax.set_title(f"{spec.controller}, {spec.scenario}, {fixed}\n(x: unstable, o: linearised loop unstable)",
                  fontsize=9)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
 
 
 def campaign_hash(identity: dict) -> str:
