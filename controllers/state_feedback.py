@@ -144,7 +144,12 @@ def _limit_command(u, speed_rad_s, cfg):  # pragma: no cover
     return min(max(u, -supply), supply)
 
 
-@numba.njit(cache=True)
+# Without numba's runtime: the step reads some 40 arrays out of its structures every base
+# sample (the trajectory generator runs at the base rate here), and each read was an atomic
+# reference-count increment and decrement (1.9 -> 1.25 us per step on the reduced plant). The
+# arrays are borrowed from the caller, and nothing in the step allocates. Its loop keeps the
+# runtime: without it the loop ran at 3.6 to 4 us per step (measured, not understood).
+@numba.njit(cache=True, _nrt=False)
 def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a, wheel_direction, voltage_v,
                         current_demand_a):  # pragma: no cover
     """Base sample ``k`` at ``t_s`` of the PI state feedback for a batch (``arrays``:
