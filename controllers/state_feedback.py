@@ -148,7 +148,11 @@ def _limit_command(u, speed_rad_s, cfg):  # pragma: no cover
 # sample (the trajectory generator runs at the base rate here), and each read was an atomic
 # reference-count increment and decrement (1.9 -> 1.25 us per step on the reduced plant). The
 # arrays are borrowed from the caller, and nothing in the step allocates. Its loop keeps the
-# runtime: without it the loop ran at 3.6 to 4 us per step (measured, not understood).
+# runtime: without it the loop ran at 3.3 to 4 us per step. perf puts 97 % of that loop's time
+# in copying the step's ~400 by-value argument words for each call, from stack slots exactly
+# 4096 bytes above the outgoing ones (rsp+0x16xx to rsp+0x6xx): 4K aliasing stalls every load
+# behind the store before it. With the runtime the frame is laid out otherwise. Inlining the
+# step instead miscompiles (numba's inliner; the bit-identity tests fail).
 @numba.njit(cache=True, _nrt=False)
 def state_feedback_step(k, t_s, arrays, demand_n, force_n, angle_rad, current_a, wheel_direction, voltage_v,
                         current_demand_a):  # pragma: no cover
