@@ -137,6 +137,30 @@ def test_simulate_help_lists_every_scenario_and_controller(capsys):
     assert "default cascaded" in text
 
 
+def test_every_help_with_a_controller_or_scenario_option_lists_them_with_a_line_each():
+    import argparse
+
+    from ewb_mj.cli.main import build_parser
+    from ewb_mj.controllers import CONTROLLER_DESCRIPTIONS
+    from ewb_mj.loop.scenarios import SCENARIO_DESCRIPTIONS
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    checked = []
+    for name, sub in commands.items():
+        options = {o for action in sub._actions for o in action.option_strings}
+        text = sub.format_help()
+        if options & {"--controller", "--controllers"}:
+            checked.append(name)
+            for controller, line in CONTROLLER_DESCRIPTIONS.items():
+                assert f"{controller:21s} {line}" in text, (name, controller)
+        if "--scenario" in options:
+            for scenario, line in SCENARIO_DESCRIPTIONS.items():
+                assert f"{scenario:21s} {line}" in text, (name, scenario)
+    # the commands that run a controller of the user's choice
+    assert {"simulate", "sweep", "scenario-table", "compare", "stopping-table", "validate", "figures"} <= set(checked)
+
+
 def test_earlier_scenario_names_still_work_with_a_one_line_notice(tmp_path, capsys, params):
     """Each fault scenario is named as its fault kind; the earlier names still run."""
     from ewb_mj.cli.main import main

@@ -11,14 +11,22 @@ import argparse
 import sys
 from pathlib import Path
 
-from ewb_mj.cli.common import UsageError, add_params_options, check_controller, output_path, params_from_args
+from ewb_mj.cli.common import (
+    UsageError,
+    add_params_options,
+    check_controller,
+    choices_epilog,
+    output_path,
+    params_from_args,
+)
 from ewb_mj.files import dumps, write_atomic
 
 __all__ = ["register", "run"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmark: bare physics, closed loop per controller, batches, reduced plant")
+    p = sub.add_parser("bench", help="benchmark: bare physics, closed loop per controller, batches, reduced plant",
+                       epilog=choices_epilog(scenarios=False), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--quick", action="store_true", help="a tiny version (checks that it runs)")
     p.add_argument("--repeats", type=int, default=None, help="timed repeats per figure (default 3, quick 2)")

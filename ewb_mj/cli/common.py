@@ -67,13 +67,17 @@ def scenario_option(value: str) -> str:
     return value
 
 
-def choices_epilog() -> str:
-    """The scenarios and the controllers with a line each, for a command's ``--help``."""
+def choices_epilog(scenarios: bool = True) -> str:
+    """The scenarios (unless ``scenarios`` is False: a command that takes none) and the
+    controllers with a line each, for a command's ``--help``."""
     from ewb_mj.controllers import CONTROLLER_DESCRIPTIONS
-    from ewb_mj.loop.scenarios import SCENARIO_DESCRIPTIONS
 
-    lines = ["scenarios:"] + [f"  {name:21s} {text}" for name, text in SCENARIO_DESCRIPTIONS.items()]
-    lines += ["", "controllers (controllers.REGISTRY):"]
+    lines = []
+    if scenarios:
+        from ewb_mj.loop.scenarios import SCENARIO_DESCRIPTIONS
+
+        lines += ["scenarios:"] + [f"  {name:21s} {text}" for name, text in SCENARIO_DESCRIPTIONS.items()] + [""]
+    lines += ["controllers (controllers.REGISTRY):"]
     lines += [f"  {name:21s} {text}" for name, text in CONTROLLER_DESCRIPTIONS.items()]
     lines += ["  or your own: module:factory, path/to/file.py:factory, or a name an installed package",
               "  registers in the entry-point group ewb_mj.controllers (README: your own controller)"]

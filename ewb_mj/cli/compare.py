@@ -9,6 +9,7 @@ from ewb_mj.cli.common import (
     UsageError,
     add_params_options,
     check_controller,
+    choices_epilog,
     dumps,
     finite_float,
     output_path,
@@ -28,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="replay a measured demand on the plant(s); fit of force, current, angle",
                        description="Replay a measured clamp-force demand through a controller on the multibody "
                                    "and/or reduced plant and compare the measured channels with the simulated ones "
-                                   "(report.md, metrics.json, comparison.png).")
+                                   "(report.md, metrics.json, comparison.png).",
+                       epilog=choices_epilog(scenarios=False), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--measured", required=True, metavar="FILE.csv", help="the measurement: CSV with a header line")
     p.add_argument("--columns", default=None, metavar="t=COL,demand=COL[,force=COL,current=COL,angle=COL]",
                    help="the file's column of each channel (default t_s, demand_n, clamp_force_n); the units are "

@@ -25,6 +25,7 @@ from ewb_mj.cli.common import (
     UsageError,
     add_params_options,
     check_controller,
+    choices_epilog,
     output_path,
     params_from_args,
     plant_option,
@@ -49,7 +50,8 @@ FIGURES: dict[int, tuple[str, str, str, str]] = {
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("figures", help="draw the paper's Figs. 14, 15, 16, 18, 19 as PNG")
+    p = sub.add_parser("figures", help="draw the paper's Figs. 14, 15, 16, 18, 19 as PNG",
+                       epilog=choices_epilog(scenarios=False), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=output_path, required=True, help="output directory for the PNG files")
     p.add_argument("--plant", type=plant_option, default="multibody", help="multibody (default) | reduced")
     p.add_argument("--figures", default="14,15,16,18,19", help="comma-separated figure numbers")

@@ -11,6 +11,7 @@ from ewb_mj.cli.common import (
     UsageError,
     add_params_options,
     check_controller,
+    choices_epilog,
     dumps,
     finite_float,
     output_path,
@@ -26,7 +27,8 @@ __all__ = ["register", "run"]
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("stopping-table", help="stopping distances per surface, ABS on/off, wedge brake against a "
-                                              "lagged conventional brake")
+                                              "lagged conventional brake",
+                       epilog=choices_epilog(scenarios=False), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=output_path, required=True, help="directory for stopping.md, .json, stops.png")
     p.add_argument("--speed-kmh", type=finite_float, default=100.0, help="initial speed, km/h (default 100)")
     p.add_argument("--surfaces", default="dry,wet,snow,ice", help="surfaces (default dry,wet,snow,ice)")

@@ -11,6 +11,7 @@ from ewb_mj.cli.common import (
     UsageError,
     add_params_options,
     check_controller,
+    choices_epilog,
     output_path,
     params_from_args,
     prepare_out_dir,
@@ -18,7 +19,8 @@ from ewb_mj.cli.common import (
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("validate", help="cross-validate the reduced model against the multibody model")
+    p = sub.add_parser("validate", help="cross-validate the reduced model against the multibody model",
+                       epilog=choices_epilog(scenarios=False), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=output_path, required=True, help="directory for report.md, metrics.json/.csv, plots")
     p.add_argument("--quick", action="store_true", help="the short campaign (under 2 minutes on 2 cores)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
