@@ -161,6 +161,28 @@ def test_every_help_with_a_controller_or_scenario_option_lists_them_with_a_line_
     assert {"simulate", "sweep", "scenario-table", "compare", "stopping-table", "validate", "figures"} <= set(checked)
 
 
+def test_every_option_with_a_default_says_it_in_its_help():
+    import argparse
+
+    from ewb_mj.cli.main import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    silent = []
+    for name, sub in commands.items():
+        formatter = sub._get_formatter()
+        for action in sub._actions:
+            if not action.option_strings or action.help is argparse.SUPPRESS:
+                continue
+            if action.default in (None, False, []) or action.default is argparse.SUPPRESS:
+                continue
+            text = formatter._expand_help(action) if action.help else ""
+            if "default" not in text:
+                silent.append(f"{name} {action.option_strings[-1]}")
+        assert str(commands[name].format_help())  # every help still formats
+    assert not silent, silent
+
+
 def test_earlier_scenario_names_still_work_with_a_one_line_notice(tmp_path, capsys, params):
     """Each fault scenario is named as its fault kind; the earlier names still run."""
     from ewb_mj.cli.main import main
