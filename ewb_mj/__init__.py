@@ -46,8 +46,29 @@ def _kernel_cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "ewb-mj" / folder
 
 
+def prune_kernel_caches(current: Path, keep: int = 2) -> list[Path]:
+    """Remove the ``numba-*`` folders beside ``current`` but the ``keep`` most recently written;
+    return those removed. Each change of a kernel source leaves its cache behind (about
+    6 MB); called when ``current`` is about to be made, so a checkout that changes versions
+    keeps only its last few. A folder that cannot be removed is left as it is."""
+    import shutil
+
+    parent = current.parent
+    if not parent.is_dir():
+        return []
+    old = sorted((p for p in parent.glob("numba-*") if p.is_dir() and p != current),
+                 key=lambda p: p.stat().st_mtime, reverse=True)[keep:]
+    for folder in old:
+        shutil.rmtree(folder, ignore_errors=True)
+    return old
+
+
 if "NUMBA_CACHE_DIR" not in os.environ:
-    os.environ["NUMBA_CACHE_DIR"] = str(_kernel_cache_dir())
+    _cache = _kernel_cache_dir()
+    if not _cache.exists():
+        prune_kernel_caches(_cache)
+    os.environ["NUMBA_CACHE_DIR"] = str(_cache)
+    del _cache
     if "numba" in sys.modules:  # imported first (e.g. by controllers): its config is read already
         sys.modules["numba"].config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 

@@ -158,3 +158,22 @@ def test_each_command_module_is_named_as_its_command():
         sub = parser.add_subparsers()
         importlib.import_module(name).register(sub)
         assert list(sub.choices) == [name.rsplit(".", 1)[1].replace("_", "-")], name
+
+
+def test_a_new_kernel_cache_prunes_all_but_the_last_few(tmp_path):
+    """Each kernel-source change leaves a numba-<hash> cache behind: a new one removes all
+    but the two most recently written, and nothing else beside them."""
+    import os
+
+    from ewb_mj import prune_kernel_caches
+
+    folders = [tmp_path / f"numba-{i:016x}" for i in range(5)]
+    for age, folder in enumerate(reversed(folders)):  # folders[0] oldest
+        (folder / "sub").mkdir(parents=True)
+        (folder / "sub" / "k.nbi").write_bytes(b"x")
+        os.utime(folder, (1e9 + 100 * (5 - age), 1e9 + 100 * (5 - age)))
+    other = tmp_path / "module.cpython-311.pyc"
+    other.write_bytes(b"pyc")
+    removed = prune_kernel_caches(tmp_path / "numba-ffffffffffffffff")
+    assert sorted(removed) == sorted(folders[:3])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([folders[3].name, folders[4].name, other.name])
