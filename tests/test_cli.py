@@ -227,3 +227,28 @@ print(faults() - before)
         pytest.skip(f"this allocator keeps freed blocks anyway ({counts})")
     # The default maps every 16 MB block afresh (tens of thousands of faults here); kept memory, none.
     assert counts["keep"] < counts["default"] / 100, counts
+
+
+def test_the_command_line_runs_openblas_on_one_thread():
+    # The matrices are tiny: OpenBLAS's threads only spin on the other core. Counted by the
+    # kernel: the process's threads after a matrix product, with and without the command line.
+    import os
+
+    code = """
+import os, sys
+if sys.argv[1] == "cli":
+    import ewb_mj.cli.main  # noqa: F401
+import numpy as np
+a = np.random.default_rng(0).random((400, 400))
+a @ a
+print(len(os.listdir("/proc/self/task")))
+"""
+    if not os.path.isdir("/proc/self/task") or (os.cpu_count() or 1) < 2:
+        pytest.skip("needs Linux's /proc and two cores")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    threads = {mode: int(subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True,
+                                        check=True, env=env).stdout) for mode in ("cli", "plain")}
+    if threads["plain"] <= 1:
+        pytest.skip(f"this numpy's BLAS starts no threads ({threads})")
+    assert threads["cli"] < threads["plain"], threads
+    assert threads["cli"] == 1, threads
