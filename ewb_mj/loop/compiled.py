@@ -164,23 +164,27 @@ def _vehicle_run(plant, road, base, n_rows: int):
 
 def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurement, *, n_steps: int,
                record_every: int, mu_resolution: float, progress: Callable[[int, int], None] | None,
-               hold=None, fail_safe=None, recorder: SampleRecorder | None = None, road=None,
+               hold=None, injector=None, recorder: SampleRecorder | None = None, road=None,
                force_limit: bool = True) -> int:
     """Run the closed loop compiled, filling ``out`` (the runner's arrays); return the rows recorded.
 
     ``plant`` and ``controller`` are reset, the scenario applied at t = 0, and
     ``measurement`` is the plant's first reading; ``hold``: the run's
-    :class:`ewb_mj.controllers.hold.StandstillHold` (state updated in place); ``fail_safe``:
-    the release of a scenario with ``fail_safe`` (:class:`ewb_mj.loop.faults.FailSafeRelease`).
+    :class:`ewb_mj.controllers.hold.StandstillHold` (state updated in place); ``injector``:
+    the run's :class:`ewb_mj.loop.faults.FaultInjector` (None: the scenario's, with the default
+    fail-safe release), whose schedule the compiled loop follows.
     A changing mu is applied in steps of ``mu_resolution`` (0: exact), as the Python loop
     does. ``force_limit``: a clamp force beyond :func:`ewb_mj.plants.divergence.force_limit_n`
     ends the run. Raises :class:`ewb_mj.plants.divergence.SimulationDiverged` as the Python loop
     would, with ``partial_rows`` set to the rows recorded before the failing step.
     """
     from ewb_mj.controllers.hold import StandstillHold
+    from ewb_mj.loop.faults import FaultInjector
 
     if hold is None:
         hold = StandstillHold(1, plant.control_period_s)
+    if injector is None:
+        injector = FaultInjector(scenario, plant.params, None)
     controller.start(measurement)
     parts: NativeParts | None = controller.native_parts()
     if parts is None:  # a plain-Python controller: its update called from the compiled loop
@@ -189,17 +193,16 @@ def run_native(plant, controller, scenario, out: dict[str, np.ndarray], measurem
         with plain_parts(controller) as parts:
             return _run_parts(plant, controller, scenario, out, measurement, parts, n_steps=n_steps,
                               record_every=record_every, mu_resolution=mu_resolution, progress=progress, hold=hold,
-                              fail_safe=fail_safe, recorder=recorder, road=road, force_limit=force_limit)
+                              injector=injector, recorder=recorder, road=road, force_limit=force_limit)
     return _run_parts(plant, controller, scenario, out, measurement, parts, n_steps=n_steps,
                       record_every=record_every, mu_resolution=mu_resolution, progress=progress, hold=hold,
-                      fail_safe=fail_safe, recorder=recorder, road=road, force_limit=force_limit)
+                      injector=injector, recorder=recorder, road=road, force_limit=force_limit)
 
 
 def _run_parts(plant, controller, scenario, out: dict[str, np.ndarray], measurement, parts: NativeParts, *,
                n_steps: int, record_every: int, mu_resolution: float, progress: Callable[[int, int], None] | None,
-               hold, fail_safe, recorder: SampleRecorder | None, road, force_limit: bool) -> int:
+               hold, injector, recorder: SampleRecorder | None, road, force_limit: bool) -> int:
     """:func:`run_native` with the controller's compiled parts."""
-    from ewb_mj.loop.faults import FaultInjector
     from ewb_mj.plants.divergence import SimulationDiverged
     from ewb_mj.plants.multibody import MujocoPlant
 
@@ -211,7 +214,7 @@ def _run_parts(plant, controller, scenario, out: dict[str, np.ndarray], measurem
                         measurement.wheel_direction], dtype=float).reshape(4, 1)
     record = np.zeros((len(RecordedRow._fields), n_rows))
     times = np.arange(n_steps) * dt
-    faults, mu_jump = FaultInjector(scenario, p, fail_safe).schedule(n_steps, dt)
+    faults, mu_jump = injector.schedule(n_steps, dt)
     if scenario.batch_mu is not None:
         mu_steps = np.full(n_steps, float(scenario.batch_mu[0]))
     else:

@@ -265,7 +265,7 @@ def run_closed_loop(plant: BrakePlant, controller, scenario: Scenario, *, durati
         try:
             run_native(plant, controller, scenario, out, measurement, n_steps=n_steps, record_every=record_every,
                        mu_resolution=float(mu_resolution), progress=progress, hold=supervisor,
-                       fail_safe=fail_safe, recorder=recorder, road=road, force_limit=force_limit)
+                       injector=injector, recorder=recorder, road=road, force_limit=force_limit)
         except SimulationDiverged as exc:
             exc.partial_series = _truncate(out, exc.partial_rows, controller)
             raise
